@@ -1,0 +1,59 @@
+"""``omnivo`` entry point: argparse with one subcommand per module named in :data:`COMMANDS`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from omnivo import __version__
+from omnivo.errors import OmnivoError
+
+COMMANDS: tuple[str, ...] = ("info",)
+"""Subcommand modules under omnivo.cli, in the order ``omnivo --help`` lists them."""
+
+EXIT_ERROR = 2
+"""Exit status for an error the user can act on (also argparse's usage error)."""
+
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT)."""
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``omnivo`` parser with every subcommand of :data:`COMMANDS` registered."""
+    parser = argparse.ArgumentParser(
+        prog="omnivo", description="Omnidirectional (360°) top-bottom stereo visual odometry."
+    )
+    parser.add_argument("--version", action="version", version=f"omnivo {__version__}")
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for name in COMMANDS:
+        importlib.import_module(f"omnivo.cli.{name}").register(subparsers)
+    return parser
+
+
+def _error(message: str) -> None:
+    print(f"omnivo: error: {' '.join(message.split())}", file=sys.stderr)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``omnivo`` with ``argv`` (default ``sys.argv[1:]``) → exit status.
+
+    OmnivoError → one line ``omnivo: error: <message>`` on stderr and status 2, no traceback;
+    Ctrl-C → ``omnivo: error: interrupted`` and status 130.
+    """
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        return int(args.func(args) or 0)
+    except SystemExit as e:  # argparse: --help, --version, usage errors
+        return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_ERROR)
+    except OmnivoError as e:
+        _error(str(e))
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        _error("interrupted")
+        return EXIT_INTERRUPTED
+
+
+if __name__ == "__main__":
+    sys.exit(main())
