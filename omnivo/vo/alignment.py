@@ -1,0 +1,218 @@
+"""3D–3D rigid alignment: RANSAC over 3-point Kabsch, then robust weighted least squares on SE(3).
+
+Notation: ``points_src`` (the current frame) are mapped onto ``points_dst`` (the keyframe) by
+``T_dst_src``: ``q ≈ R p + t``.  Each point has a 3×3 covariance (large along its viewing ray, see
+:mod:`omnivo.vo.lifting`); the residual ``e = q − (R p + t)`` has covariance
+``C = Σ_q + R Σ_p Rᵀ`` and is measured in Mahalanobis units ``s = √(eᵀ C⁻¹ e)``.
+
+The pose covariance (6×6) is expressed like GTSAM's ``Pose3`` tangent space: the true transform is
+``T̂ · Exp(δ)`` with ``δ = (ω, v)``, rotation first, so it can be handed to ``BetweenFactorPose3``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from omnivo.geometry.poses import exp_so3, make_pose
+from .config import AlignmentConfig
+
+MIN_SAMPLE_AREA = 1e-4
+"""Minimum triangle area (m²) of a RANSAC sample (smaller = degenerate, skipped)."""
+MIN_POINTS = 3
+"""A rigid transform needs three non-collinear points."""
+GN_STEP_TOL = 1e-10
+"""Gauss-Newton stops when the squared step norm is below this."""
+
+
+@dataclass
+class AlignmentResult:
+    """Outcome of :func:`align`.
+
+    T_dst_src: (4, 4); covariance: (6, 6) in (ω, v) order (``T_true = T̂ · Exp(δ)``);
+    inliers: (N,) bool; ``success`` False when fewer than ``min_inliers`` inliers were found
+    (``reason`` says why; T is then the initial guess).
+    """
+
+    T_dst_src: np.ndarray
+    covariance: np.ndarray
+    inliers: np.ndarray
+    success: bool
+    reason: str = ""
+    rmse_mahalanobis: float = float("nan")
+
+    @property
+    def num_inliers(self) -> int:
+        return int(self.inliers.sum())
+
+
+def kabsch(points_src: np.ndarray, points_dst: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """Least-squares rigid transform mapping ``points_src`` onto ``points_dst`` (batched).
+
+    points_src, points_dst: (*, N, 3); weights: (*, N) or None.  Returns T_dst_src: (*, 4, 4)
+    (a proper rotation, det = +1).
+    """
+    p = np.asarray(points_src, dtype=np.float64)
+    q = np.asarray(points_dst, dtype=np.float64)
+    w = np.ones(p.shape[:-1]) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / np.sum(w, axis=-1, keepdims=True)
+    p_bar = np.einsum("...n,...ni->...i", w, p)
+    q_bar = np.einsum("...n,...ni->...i", w, q)
+    H = np.einsum("...n,...ni,...nj->...ij", w, p - p_bar[..., None, :], q - q_bar[..., None, :])
+    U, _, Vt = np.linalg.svd(H)
+    V = np.swapaxes(Vt, -1, -2)
+    d = np.sign(np.linalg.det(V @ np.swapaxes(U, -1, -2)))
+    D = np.zeros(H.shape)
+    D[..., 0, 0] = 1.0
+    D[..., 1, 1] = 1.0
+    D[..., 2, 2] = np.where(d == 0, 1.0, d)
+    R = V @ D @ np.swapaxes(U, -1, -2)
+    t = q_bar - np.einsum("...ij,...j->...i", R, p_bar)
+    return make_pose(R, t)
+
+
+def residual_information(cov_src: np.ndarray, cov_dst: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Information matrices (N, 3, 3) of residuals ``q − (R p + t)``: ``(Σ_q + R Σ_p Rᵀ)⁻¹``."""
+    C = cov_dst + R @ cov_src @ R.T
+    return np.linalg.inv(C)
+
+
+def _quadratic_form(e: np.ndarray, W: np.ndarray) -> np.ndarray:
+    """eᵀ W e for residuals e: (*, N, 3) and symmetric W: (N, 3, 3) → (*, N) (elementwise, fast)."""
+    e0, e1, e2 = e[..., 0], e[..., 1], e[..., 2]
+    return (W[:, 0, 0] * e0 * e0 + W[:, 1, 1] * e1 * e1 + W[:, 2, 2] * e2 * e2
+            + 2.0 * (W[:, 0, 1] * e0 * e1 + W[:, 0, 2] * e0 * e2 + W[:, 1, 2] * e1 * e2))
+
+
+def mahalanobis_sq(T_dst_src: np.ndarray, points_src: np.ndarray, points_dst: np.ndarray,
+                   information: np.ndarray) -> np.ndarray:
+    """Squared Mahalanobis residuals for transforms T: (*, 4, 4) → (*, N)."""
+    T = np.asarray(T_dst_src)
+    e = points_dst - (points_src @ np.swapaxes(T[..., :3, :3], -1, -2) + T[..., None, :3, 3])
+    return _quadratic_form(e, information)
+
+
+def robust_weights(s: np.ndarray, loss: str, scale: float) -> np.ndarray:
+    """IRLS weights of a robust loss on residual norms ``s`` (Mahalanobis units), (*) → (*)."""
+    if loss == "huber":
+        return np.where(s <= scale, 1.0, scale / np.maximum(s, 1e-12))
+    if loss == "cauchy":
+        return 1.0 / (1.0 + (s / scale) ** 2)
+    if loss == "none":
+        return np.ones_like(s)
+    raise ValueError(f"unknown robust loss '{loss}' (huber, cauchy, none)")
+
+
+def _ransac_iterations_needed(inlier_ratio: float, confidence: float) -> float:
+    good = inlier_ratio ** MIN_POINTS
+    if good <= 0.0:
+        return np.inf
+    if good >= 1.0:
+        return 1.0
+    return np.log(1.0 - confidence) / np.log(1.0 - good)
+
+
+def ransac_kabsch(points_src: np.ndarray, points_dst: np.ndarray, information: np.ndarray,
+                  cfg: AlignmentConfig, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+    """RANSAC over minimal 3-point Kabsch hypotheses, scored by Mahalanobis inlier count.
+
+    points_*: (N, 3); information: (N, 3, 3) residual information (see :func:`residual_information`).
+    Returns (T_dst_src (4, 4), inliers (N,) bool) of the best hypothesis.
+    """
+    n = len(points_src)
+    batch = max(1, min(cfg.ransac_iterations, 50))
+    best_T, best_inl, best_count = np.eye(4), np.zeros(n, bool), -1
+    done = 0
+    while done < cfg.ransac_iterations:
+        idx = np.stack([rng.choice(n, MIN_POINTS, replace=False) for _ in range(batch)])
+        p, q = points_src[idx], points_dst[idx]
+        area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
+        ok = area > MIN_SAMPLE_AREA
+        done += batch
+        if not ok.any():
+            continue
+        T = kabsch(p[ok], q[ok])
+        inl = mahalanobis_sq(T, points_src, points_dst, information) < cfg.inlier_chi2
+        counts = inl.sum(axis=1)
+        k = int(np.argmax(counts))
+        if counts[k] > best_count:
+            best_T, best_inl, best_count = T[k], inl[k], int(counts[k])
+        if done >= _ransac_iterations_needed(best_count / n, cfg.ransac_confidence):
+            break
+    return best_T, best_inl
+
+
+def _skew(v: np.ndarray) -> np.ndarray:
+    """(N, 3) → (N, 3, 3) cross-product matrices."""
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
+def _normal_equations(T, p, q, cov_p, cov_q, loss, scale):
+    R, t = T[:3, :3], T[:3, 3]
+    W = residual_information(cov_p, cov_q, R)
+    e = q - (p @ R.T + t)
+    s = np.sqrt(np.maximum(_quadratic_form(e, W), 0.0))
+    W = W * robust_weights(s, loss, scale)[:, None, None]
+    J = np.concatenate([R @ _skew(p), np.broadcast_to(-R, p.shape[:1] + (3, 3))], axis=-1)  # (N,3,6)
+    WJ = W @ J
+    H = J.reshape(-1, 6).T @ WJ.reshape(-1, 6)
+    g = WJ.reshape(-1, 6).T @ e.reshape(-1)
+    return H, g, s
+
+
+def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentConfig):
+    """Robust weighted Gauss-Newton on SE(3) from ``T_init`` (all points are used, with weights).
+
+    Returns (T_dst_src (4, 4), covariance (6, 6), mahalanobis residual norms (N,)).
+    The covariance is H⁻¹ of the final normal equations (robust weights included).
+    """
+    T = np.array(T_init, dtype=np.float64)
+    for _ in range(cfg.iterations):
+        H, g, _ = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
+                                    cfg.robust_loss, cfg.robust_scale)
+        delta = -np.linalg.solve(H, g)
+        R = T[:3, :3]
+        T = make_pose(R @ exp_so3(delta[:3]), T[:3, 3] + R @ delta[3:])
+        if float(delta @ delta) < GN_STEP_TOL:
+            break
+    H, _, s = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
+                                cfg.robust_loss, cfg.robust_scale)
+    return T, np.linalg.inv(H), s
+
+
+def align(points_src: np.ndarray, points_dst: np.ndarray, cov_src: np.ndarray, cov_dst: np.ndarray,
+          cfg: AlignmentConfig = AlignmentConfig(), T_init: np.ndarray | None = None,
+          rng: np.random.Generator | None = None) -> AlignmentResult:
+    """Estimate ``T_dst_src`` from matched 3D points with per-point covariances.
+
+    points_src, points_dst: (N, 3); cov_src, cov_dst: (N, 3, 3); T_init: (4, 4) prediction (its
+    rotation is used to combine the covariances while scoring hypotheses; identity if None).
+    """
+    p = np.asarray(points_src, dtype=np.float64)
+    q = np.asarray(points_dst, dtype=np.float64)
+    T0 = np.eye(4) if T_init is None else np.asarray(T_init, dtype=np.float64)
+    n = len(p)
+    fail = AlignmentResult(T0, np.full((6, 6), np.nan), np.zeros(n, bool), False)
+    if n < max(cfg.min_inliers, MIN_POINTS):
+        fail.reason = f"{n} matches < {max(cfg.min_inliers, MIN_POINTS)}"
+        return fail
+    rng = np.random.default_rng(cfg.seed) if rng is None else rng
+    info = residual_information(cov_src, cov_dst, T0[:3, :3])
+    T, inl = ransac_kabsch(p, q, info, cfg, rng)
+    if inl.sum() < cfg.min_inliers:
+        fail.reason = f"RANSAC found {int(inl.sum())} inliers < {cfg.min_inliers}"
+        return fail
+    for _ in range(2):  # refine on the inliers, re-classify with the refined pose, refine again
+        T, cov, s = refine_se3(p[inl], q[inl], cov_src[inl], cov_dst[inl], T, cfg)
+        info = residual_information(cov_src, cov_dst, T[:3, :3])
+        inl = mahalanobis_sq(T, p, q, info) < cfg.inlier_chi2
+        if inl.sum() < cfg.min_inliers:
+            fail.reason = f"{int(inl.sum())} inliers after refinement < {cfg.min_inliers}"
+            return fail
+    rmse = float(np.sqrt(np.mean(s ** 2)))
+    return AlignmentResult(T, cov, inl, True, rmse_mahalanobis=rmse)

@@ -1,0 +1,239 @@
+"""Typed configuration of the odometry pipeline (dataclasses, YAML loading, unknown keys rejected).
+
+A YAML file mirrors the nesting of :class:`OdometryConfig`; every key is optional and keys that do
+not exist are a :class:`~omnivo.errors.ConfigError` naming the key::
+
+    matching:
+      face_size: 160
+    lifting:
+      filter: false          # the uncertainty ablation
+    map:
+      voxel_size: 0.03
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+from omnivo.errors import ConfigError
+
+
+@dataclass
+class FlowConfig:
+    """Dense optical flow run on each cubemap face."""
+
+    method: str = "dis"
+    """Flow backend name (``omnivo.vo.flow.FLOW_BACKENDS``)."""
+    preset: str = "fast"
+    """OpenCV DIS preset: ``ultrafast``, ``fast`` or ``medium``."""
+
+
+@dataclass
+class MatchingConfig:
+    """Cubemap projection, keypoint selection and the forward-backward check."""
+
+    face_size: int = 0
+    """Cubemap face side in pixels; 0 = ``ERP width / 4`` (about the ERP's angular resolution)."""
+    face_fov_deg: float = 110.0
+    """Field of view of each face (> 90° makes neighbouring faces overlap; keypoints are picked
+    only inside the face's own 90° core, so a match may leave the core and stay on the face)."""
+    grid_cells: int = 8
+    """Keypoint grid per face side: one keypoint (best corner score) per cell."""
+    min_corner_score: float = 1e-4
+    """Minimum Shi-Tomasi score (min eigenvalue of the structure tensor, image in [0, 1])."""
+    corner_block_size: int = 5
+    """Window (px) of the structure tensor."""
+    fb_threshold_px: float = 0.75
+    """Maximum forward-backward round-trip error (face pixels)."""
+    min_keypoints: int = 30
+    """A frame with fewer keypoints over all faces is texture-less (tracking is not attempted)."""
+
+
+@dataclass
+class LiftingConfig:
+    """Lifting matches to 3D and the uncertainty filter of the paper."""
+
+    filter: bool = True
+    """Drop points whose depth uncertainty is too high (False = the ablation)."""
+    max_depth_sigma_m: float = 0.5
+    """Maximum depth standard deviation (m), σ_r = |∂r/∂d| · σ_d."""
+    max_relative_depth_sigma: float = 0.05
+    """Maximum σ_r / r."""
+    min_depth_m: float = 0.1
+    """Points closer than this are dropped (always, also without the filter)."""
+    max_depth_m: float = 100.0
+    """Points farther than this are dropped (always)."""
+    match_sigma_px: float = 0.5
+    """Standard deviation of a match's direction, in ERP pixels (sets the across-ray covariance)."""
+    min_disparity_sigma_px: float = 0.1
+    """Floor of the disparity uncertainty (px) used in the covariance."""
+
+
+@dataclass
+class AlignmentConfig:
+    """RANSAC over 3-point Kabsch, then robust weighted least squares on SE(3)."""
+
+    ransac_iterations: int = 200
+    """Number of 3-point hypotheses (fewer when the inlier ratio allows, see ``ransac_confidence``)."""
+    ransac_confidence: float = 0.999
+    """Stop early once this probability of an all-inlier sample is reached."""
+    inlier_chi2: float = 11.34
+    """Inlier threshold on the squared Mahalanobis residual (χ², 3 dof, 99 %)."""
+    min_inliers: int = 20
+    """Fewer inliers = tracking failure."""
+    robust_loss: str = "huber"
+    """``huber``, ``cauchy`` or ``none`` (on the Mahalanobis residual)."""
+    robust_scale: float = 2.0
+    """Kernel width in Mahalanobis units."""
+    iterations: int = 10
+    """Gauss-Newton iterations of the refinement."""
+    seed: int = 0
+    """Seed of the RANSAC sampler (runs are reproducible)."""
+
+
+@dataclass
+class KeyframeConfig:
+    """When the current frame becomes the new keyframe, and the extra edges."""
+
+    min_inlier_ratio: float = 0.5
+    """New keyframe when inliers / keyframe keypoints falls below this."""
+    max_translation_m: float = 0.5
+    """New keyframe when the motion from the keyframe exceeds this translation …"""
+    max_rotation_deg: float = 15.0
+    """… or this rotation."""
+    extra_edges: int = 2
+    """A new keyframe is also aligned to this many previous keyframes (loop-free extra edges)."""
+    consecutive_edge: bool = True
+    """Also align every frame to the previous frame (constrains frame-to-frame motion)."""
+
+
+@dataclass
+class PoseGraphConfig:
+    """GTSAM pose graph optimised incrementally with ISAM2."""
+
+    robust_kernel: str = "huber"
+    """``huber``, ``cauchy`` or ``none`` on the between factors (whitened units)."""
+    robust_scale: float = 3.0
+    """Kernel width in whitened units."""
+    prior_sigma: float = 1e-6
+    """Standard deviation of the prior on the first pose (rad and m)."""
+    fallback_sigma_rot_deg: float = 5.0
+    """Rotation σ of a constant-velocity edge added for a lost frame."""
+    fallback_sigma_trans_m: float = 0.2
+    """Translation σ of a constant-velocity edge added for a lost frame."""
+    min_sigma_rot_deg: float = 0.005
+    """Floor of the rotation σ of an alignment edge (keeps ISAM2 well conditioned)."""
+    min_sigma_trans_m: float = 0.0002
+    """Floor of the translation σ of an alignment edge."""
+    relinearize_threshold: float = 0.01
+    """ISAM2 relinearisation threshold."""
+
+
+@dataclass
+class MapConfig:
+    """Open3D TSDF fusion of keyframe depth."""
+
+    enabled: bool = True
+    """Build the map (``omnivo run --no-map`` switches it off)."""
+    voxel_size: float = 0.04
+    """TSDF voxel side (m)."""
+    truncation_voxels: float = 4.0
+    """SDF truncation distance in voxels."""
+    max_depth_m: float = 8.0
+    """Depth beyond this is not fused."""
+    max_depth_sigma_m: float = 0.1
+    """Depth with a larger σ is not fused (uncertainty filtering of the map)."""
+    face_size: int = 0
+    """Side of the pinhole faces that are fused; 0 = ``ERP width / 4``."""
+
+
+@dataclass
+class OdometryConfig:
+    """Everything the tracker needs.  ``stereo`` is the backend name (``omnivo.stereo.load``)."""
+
+    stereo: str = "sgbm"
+    gt_uncertainty_px: float = 0.05
+    """Disparity σ (px) the ``gt`` depth backend reports (quantisation of rendered depth)."""
+    flow: FlowConfig = field(default_factory=FlowConfig)
+    matching: MatchingConfig = field(default_factory=MatchingConfig)
+    lifting: LiftingConfig = field(default_factory=LiftingConfig)
+    alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    pose_graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
+    map: MapConfig = field(default_factory=MapConfig)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+def _coerce(value: Any, typ: Any, where: str) -> Any:
+    if dataclasses.is_dataclass(typ):
+        return from_dict(typ, value, where)
+    if typ is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where}: expected true/false, got {value!r}")
+        return value
+    if typ in (int, float):
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ConfigError(f"{where}: expected a number, got {value!r}")
+        if typ is int and float(value) != int(value):
+            raise ConfigError(f"{where}: expected an integer, got {value!r}")
+        return typ(value)
+    if typ is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected a string, got {value!r}")
+        return value
+    return value
+
+
+def from_dict(cls, data: Mapping[str, Any] | None, where: str = "config"):
+    """Build the dataclass ``cls`` from a (nested) mapping; unknown keys raise ConfigError."""
+    if data is None:
+        return cls()
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
+    hints = typing.get_type_hints(cls)
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - names)
+    if unknown:
+        raise ConfigError(f"{where}: unknown key '{unknown[0]}' (known: {', '.join(sorted(names))})")
+    return cls(**{k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()})
+
+
+def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> OdometryConfig:
+    """Read an :class:`OdometryConfig` from a YAML file (``None`` = defaults).
+
+    ``overrides`` is a nested mapping merged over the file's content (e.g. ``{"stereo": "gt"}``).
+    Raises ConfigError for an unreadable file, invalid YAML, an unknown key or a wrong type.
+    """
+    import yaml
+
+    data: dict[str, Any] = {}
+    if path is not None:
+        p = Path(path)
+        try:
+            text = p.read_text()
+        except OSError as e:
+            raise ConfigError(f"{p}: cannot read config ({e.strerror or e})") from None
+        try:
+            data = yaml.safe_load(text) or {}
+        except yaml.YAMLError as e:
+            raise ConfigError(f"{p}: invalid YAML ({str(e).splitlines()[0]})") from None
+        if not isinstance(data, dict):
+            raise ConfigError(f"{p}: expected a mapping at the top level")
+        where = str(p)
+    else:
+        where = "config"
+    merged = _merge(data, dict(overrides or {}))
+    return from_dict(OdometryConfig, merged, where)
+
+
+def _merge(base: dict, over: Mapping) -> dict:
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
+    return out

@@ -1,0 +1,104 @@
+import numpy as np
+import pytest
+
+from omnivo.geometry.poses import exp_so3, invert, log_so3, make_pose, rotation_angle, transform_points
+from omnivo.vo.alignment import align, kabsch, mahalanobis_sq, residual_information, robust_weights
+from omnivo.vo.config import AlignmentConfig
+
+from vo_synthetic import matched_points, random_motion
+
+
+def pose_error(T_est, T_true):
+    """δ with T_true = T_est · Exp(δ), first order, (ω, v) order."""
+    D = invert(T_est) @ T_true
+    return np.concatenate([log_so3(D[:3, :3]), D[:3, 3]])
+
+
+class TestKabsch:
+    def test_exact_recovery_batched(self):
+        rng = np.random.default_rng(1)
+        Ts = np.stack([random_motion(rng, np.pi, 3.0) for _ in range(5)])
+        p = rng.normal(size=(5, 10, 3))
+        q = np.stack([transform_points(T, x) for T, x in zip(Ts, p)])
+        np.testing.assert_allclose(kabsch(p, q), Ts, atol=1e-9)
+
+    def test_reflection_is_not_returned(self):
+        rng = np.random.default_rng(2)
+        p = rng.normal(size=(20, 3))
+        q = p * np.array([-1.0, 1.0, 1.0])  # a mirror image: best proper rotation, det +1
+        assert np.isclose(np.linalg.det(kabsch(p, q)[:3, :3]), 1.0)
+
+    def test_weights_ignore_zero_weight_points(self):
+        rng = np.random.default_rng(3)
+        T = random_motion(rng)
+        p = rng.normal(size=(12, 3))
+        q = transform_points(T, p)
+        q[:4] += 5.0
+        w = np.r_[np.zeros(4), np.ones(8)]
+        np.testing.assert_allclose(kabsch(p, q, w), T, atol=1e-9)
+
+
+class TestRobustWeights:
+    def test_huber_and_cauchy_known_values(self):
+        s = np.array([0.5, 2.0, 4.0])
+        np.testing.assert_allclose(robust_weights(s, "huber", 2.0), [1.0, 1.0, 0.5])
+        np.testing.assert_allclose(robust_weights(s, "cauchy", 2.0), [1 / 1.0625, 0.5, 0.2])
+
+    def test_unknown_loss(self):
+        with pytest.raises(ValueError):
+            robust_weights(np.ones(2), "tukey2", 1.0)
+
+
+class TestMahalanobis:
+    def test_identity_covariance_is_squared_distance(self):
+        rng = np.random.default_rng(4)
+        p = rng.normal(size=(7, 3))
+        q = p + np.array([0.1, 0.0, 0.0])
+        info = residual_information(np.eye(3)[None].repeat(7, 0) * 0.5, np.eye(3)[None].repeat(7, 0) * 0.5,
+                                    np.eye(3))
+        np.testing.assert_allclose(mahalanobis_sq(np.eye(4), p, q, info), 0.01)
+
+
+class TestAlign:
+    @pytest.mark.parametrize("seed", range(5))
+    def test_recovers_motion_with_noise_and_40_percent_outliers(self, seed):
+        rng = np.random.default_rng(seed)
+        T = random_motion(rng)
+        p, q, cp, cq, outl = matched_points(rng, T, n=400, outlier_fraction=0.4)
+        res = align(p, q, cp, cq, AlignmentConfig(seed=seed))
+        assert res.success
+        assert np.degrees(rotation_angle(res.T_dst_src[:3, :3].T @ T[:3, :3])) < 0.1
+        assert np.linalg.norm(res.T_dst_src[:3, 3] - T[:3, 3]) < 0.01
+        # outliers rejected, inliers kept
+        assert (res.inliers & outl).sum() <= 3
+        assert (res.inliers & ~outl).sum() >= 0.95 * (~outl).sum()
+
+    def test_covariance_is_consistent_nees(self):
+        """Normalised estimation error squared / dof ≈ 1 over many trials (χ²₆ mean is 6)."""
+        rng = np.random.default_rng(10)
+        nees = []
+        for trial in range(150):
+            T = random_motion(rng)
+            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=0.2)
+            res = align(p, q, cp, cq, AlignmentConfig(seed=trial))
+            d = pose_error(res.T_dst_src, T)
+            nees.append(d @ np.linalg.solve(res.covariance, d) / 6.0)
+        mean = float(np.mean(nees))
+        # 150 trials: the mean of χ²₆/6 has sd ≈ 0.047; allow robust-weight / outlier effects
+        assert 0.8 < mean < 1.25, mean
+
+    def test_too_few_points_fails_cleanly(self):
+        rng = np.random.default_rng(5)
+        T = random_motion(rng)
+        p, q, cp, cq, _ = matched_points(rng, T, n=10)
+        res = align(p, q, cp, cq, AlignmentConfig(min_inliers=20))
+        assert not res.success and "matches" in res.reason
+        np.testing.assert_array_equal(res.T_dst_src, np.eye(4))
+
+    def test_pure_outliers_fail(self):
+        rng = np.random.default_rng(6)
+        p = rng.normal(size=(200, 3)) * 4
+        q = rng.normal(size=(200, 3)) * 4
+        cov = np.eye(3)[None].repeat(200, 0) * 1e-4
+        res = align(p, q, cov, cov, AlignmentConfig())
+        assert not res.success
