@@ -1,0 +1,53 @@
+import importlib
+import subprocess
+import sys
+
+import pytest
+
+from omnivo import __version__
+from omnivo.cli import main as cli_main
+from omnivo.errors import SequenceError
+
+
+@pytest.mark.parametrize("name", cli_main.COMMANDS)
+def test_command_modules_follow_the_contract(name):
+    module = importlib.import_module(f"omnivo.cli.{name}")
+    assert callable(module.register) and callable(module.run)
+
+
+def test_version(capsys):
+    assert cli_main.main(["--version"]) == 0
+    assert capsys.readouterr().out.strip() == f"omnivo {__version__}"
+
+
+def test_usage_error_returns_2(capsys):
+    assert cli_main.main([]) == 2
+    assert "usage: omnivo" in capsys.readouterr().err
+
+
+def _failing(message_or_exc):
+    def run(args):
+        raise message_or_exc
+
+    return run
+
+
+def test_omnivo_error_multiline_message_becomes_one_line(monkeypatch, capsys):
+    monkeypatch.setattr("omnivo.cli.info.run", _failing(SequenceError("first\nsecond")))
+    assert cli_main.main(["info", "x"]) == 2
+    assert capsys.readouterr().err == "omnivo: error: first second\n"
+
+
+def test_keyboard_interrupt(monkeypatch, capsys):
+    monkeypatch.setattr("omnivo.cli.info.run", _failing(KeyboardInterrupt()))
+    assert cli_main.main(["info", "x"]) == cli_main.EXIT_INTERRUPTED
+    assert capsys.readouterr().err == "omnivo: error: interrupted\n"
+
+
+def test_cli_import_loads_no_heavy_package():
+    code = (
+        "import sys, omnivo.cli.main as m; m.build_parser(); "
+        "print(sorted(k for k in ('torch', 'open3d', 'gtsam', 'rerun', 'evo', 'matplotlib') if k in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "[]"
