@@ -1,1 +1,10 @@
-"""omnivo.stereo"""
+"""omnivo.stereo: top-bottom ERP stereo backends behind one interface.
+
+``matcher = omnivo.stereo.load("sgbm", **config)``; ``matcher(top, bottom, calib) -> StereoResult``.
+"""
+
+from .base import (StereoMatcher, StereoResult, RigGeometry, available, backend_class, check_pair, load,
+                   make_config, register)
+
+__all__ = ["StereoMatcher", "StereoResult", "RigGeometry", "available", "backend_class", "check_pair",
+           "load", "make_config", "register"]

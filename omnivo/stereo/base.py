@@ -1,0 +1,249 @@
+"""The stereo interface: results, typed backend configs, input checks and the backend registry.
+
+A backend is a :class:`StereoMatcher` subclass registered by name::
+
+    matcher = omnivo.stereo.load("sgbm", min_depth=0.5)
+    result = matcher(top, bottom, calib)      # StereoResult, all maps (H, W) on the BOTTOM image
+
+Conventions (``shared/CONVENTIONS.md``): disparity in ERP pixels (the bottom pixel (u, v) sees the
+top image at (u, v + d)), radial depth in metres with 0 = invalid, uncertainty in disparity pixels
+(a standard-deviation-like scale). Invalid pixels have disparity 0, depth 0 and uncertainty +inf.
+
+Lookup tables that depend only on the image geometry (H, W, field of view, baseline) are built once
+per geometry and cached in the matcher, so streaming use does not rebuild them per frame.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import typing
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..errors import ConfigError, InputError
+from ..geometry.erp import fov_radians
+from ..geometry.spherical_stereo import disparity_px_to_depth
+
+MAX_CACHED_GEOMETRIES = 4
+"""Lookup-table sets kept per matcher (one per distinct image geometry seen recently)."""
+
+_BUILTIN_MODULES = ("sgbm",)
+"""Modules of this package that register built-in backends (imported on first registry use)."""
+
+
+@dataclass
+class StereoResult:
+    """Per-pixel stereo output on the bottom image; every map is (H, W).
+
+    disparity: float32 px (≥ 0; 0 where invalid). depth: float32 radial metres (0 = invalid).
+    uncertainty: float32 disparity px (+inf where invalid). valid: bool.
+    """
+
+    disparity: np.ndarray
+    depth: np.ndarray
+    uncertainty: np.ndarray
+    valid: np.ndarray
+
+    @classmethod
+    def from_disparity(cls, disparity, uncertainty, valid, baseline: float, fov_deg=None) -> "StereoResult":
+        """Assemble a result from a disparity map: computes depth, applies the invalid marking.
+
+        Pixels whose disparity gives no finite positive depth are made invalid too.
+        """
+        valid = np.asarray(valid, bool) & np.isfinite(disparity) & (disparity > 0)
+        depth = disparity_px_to_depth(np.where(valid, disparity, 0.0), baseline, fov_deg)
+        valid &= depth > 0
+        return cls(
+            disparity=np.where(valid, disparity, 0.0).astype(np.float32),
+            depth=np.where(valid, depth, 0.0).astype(np.float32),
+            uncertainty=np.where(valid, uncertainty, np.inf).astype(np.float32),
+            valid=valid,
+        )
+
+
+@dataclass(frozen=True)
+class RigGeometry:
+    """What the lookup tables depend on: image size, field of view (degrees or None), baseline (m)."""
+
+    height: int
+    width: int
+    fov_deg: tuple[float, float, float, float] | None
+    baseline: float
+
+
+def _check_image(name: str, img) -> None:
+    if not isinstance(img, np.ndarray):
+        raise InputError(f"{name} image: expected a numpy array, got {type(img).__name__}")
+    if img.ndim == 2:
+        raise InputError(f"{name} image is grey {img.shape}: the matcher needs (H, W, 3) RGB "
+                         "(omnivo.io.images.read_rgb expands grey images)")
+    if img.ndim != 3 or img.shape[2] != 3:
+        what = "RGBA (drop the alpha channel)" if img.ndim == 3 and img.shape[2] == 4 else "not (H, W, 3)"
+        raise InputError(f"{name} image has shape {img.shape}, {what}: the matcher needs (H, W, 3) RGB")
+    if img.dtype != np.uint8:
+        raise InputError(f"{name} image has dtype {img.dtype}: the matcher needs uint8 RGB")
+
+
+def check_pair(top, bottom, calib) -> RigGeometry:
+    """Validate a top-bottom pair and its calibration; returns the pair's :class:`RigGeometry`.
+
+    calib: any object with ``baseline`` (m) and ``fov_deg`` (4 degrees or None), e.g.
+    ``omnivo.io.calib.Calib``. Raises InputError with a message naming the problem.
+    """
+    _check_image("top", top)
+    _check_image("bottom", bottom)
+    if top.shape != bottom.shape:
+        raise InputError(f"top image {top.shape[:2]} and bottom image {bottom.shape[:2]} differ in size")
+    try:
+        baseline = float(calib.baseline)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise InputError(f"calibration has no numeric baseline: {exc}") from None
+    if not math.isfinite(baseline) or baseline <= 0:
+        raise InputError(f"baseline must be a finite positive number of metres, got {calib.baseline!r}")
+    fov = getattr(calib, "fov_deg", None)
+    if fov is not None:
+        try:
+            fov_radians(fov)
+        except (ValueError, TypeError) as exc:
+            raise InputError(f"calibration fov_deg: {exc}") from None
+        fov = tuple(float(x) for x in fov)
+    h, w = top.shape[:2]
+    for attr, size in (("height", h), ("width", w)):
+        expected = getattr(calib, attr, None)
+        if expected is not None and int(expected) != size:
+            raise InputError(f"calibration {attr} {expected} does not match the images' {size}")
+    return RigGeometry(h, w, fov, baseline)
+
+
+def _coerce(backend: str, f: dataclasses.Field, hint, value):
+    """Check/convert one config value against its field's type hint (``X | None`` allows None)."""
+    origin = typing.get_origin(hint)
+    args = typing.get_args(hint)
+    if type(None) in args and origin is not typing.Literal:
+        if value is None:
+            return None
+        inner = [a for a in args if a is not type(None)]
+        return _coerce(backend, f, inner[0], value) if len(inner) == 1 else value
+    if hint is bool:
+        if not isinstance(value, (bool, np.bool_)):
+            raise ConfigError(f"{backend} config '{f.name}': expected true/false, got {value!r}")
+        return bool(value)
+    if hint is int:
+        if isinstance(value, bool) or not float(value).is_integer():
+            raise ConfigError(f"{backend} config '{f.name}': expected an integer, got {value!r}")
+        return int(value)
+    if hint is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
+            raise ConfigError(f"{backend} config '{f.name}': expected a number, got {value!r}")
+        return float(value)
+    if hint is str or origin is typing.Literal:
+        allowed = typing.get_args(hint)
+        if not isinstance(value, str) or (allowed and value not in allowed):
+            raise ConfigError(f"{backend} config '{f.name}': expected one of {list(allowed)}, got {value!r}")
+        return value
+    return value
+
+
+def make_config(backend: str, config_cls: type, values: dict[str, Any]):
+    """Build the typed config dataclass ``config_cls`` from a mapping.
+
+    Unknown keys and values of the wrong type raise ConfigError naming the key; range checks of
+    the dataclass's ``__post_init__`` should raise ConfigError too.
+    """
+    fields = {f.name: f for f in dataclasses.fields(config_cls)}
+    hints = typing.get_type_hints(config_cls)
+    for key in values:
+        if key not in fields:
+            raise ConfigError(f"unknown {backend} config key '{key}' (known: {', '.join(sorted(fields))})")
+    kwargs = {k: _coerce(backend, fields[k], hints[k], v) for k, v in values.items()}
+    return config_cls(**kwargs)
+
+
+def require(backend: str, condition: bool, key: str, message: str) -> None:
+    """Range check helper for config ``__post_init__``: ConfigError naming the key if not ``condition``."""
+    if not condition:
+        raise ConfigError(f"{backend} config '{key}': {message}")
+
+
+class StereoMatcher:
+    """Base class of stereo backends: ``matcher(top, bottom, calib) -> StereoResult``.
+
+    Subclasses set ``name`` and ``Config`` (a dataclass) and implement ``build_tables(rig)``
+    (geometry-only lookup tables, cached) and ``match(top, bottom, rig, tables)``.
+    """
+
+    name: ClassVar[str] = ""
+    Config: ClassVar[type]
+
+    def __init__(self, config=None):
+        self.config = config if config is not None else self.Config()
+        self._tables: OrderedDict[RigGeometry, Any] = OrderedDict()
+
+    def __call__(self, top, bottom, calib) -> StereoResult:
+        rig = check_pair(top, bottom, calib)
+        return self.match(top, bottom, rig, self.tables(rig))
+
+    def tables(self, rig: RigGeometry):
+        """The cached lookup tables of ``rig`` (built on first use)."""
+        if rig in self._tables:
+            self._tables.move_to_end(rig)
+        else:
+            self._tables[rig] = self.build_tables(rig)
+            while len(self._tables) > MAX_CACHED_GEOMETRIES:
+                self._tables.popitem(last=False)
+        return self._tables[rig]
+
+    def build_tables(self, rig: RigGeometry):
+        raise NotImplementedError
+
+    def match(self, top: np.ndarray, bottom: np.ndarray, rig: RigGeometry, tables) -> StereoResult:
+        raise NotImplementedError
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.config})"
+
+
+_REGISTRY: dict[str, type[StereoMatcher]] = {}
+
+
+def register(name: str):
+    """Class decorator registering a :class:`StereoMatcher` subclass under ``name``."""
+
+    def deco(cls: type[StereoMatcher]) -> type[StereoMatcher]:
+        if name in _REGISTRY and _REGISTRY[name] is not cls:
+            raise ValueError(f"stereo backend '{name}' is already registered by {_REGISTRY[name].__module__}")
+        cls.name = name
+        _REGISTRY[name] = cls
+        return cls
+
+    return deco
+
+
+def _load_builtins() -> None:
+    for module in _BUILTIN_MODULES:
+        importlib.import_module(f"{__package__}.{module}")
+
+
+def available() -> tuple[str, ...]:
+    """Names of the registered backends, sorted."""
+    _load_builtins()
+    return tuple(sorted(_REGISTRY))
+
+
+def backend_class(name: str) -> type[StereoMatcher]:
+    """The class registered as ``name`` (ConfigError listing the known names otherwise)."""
+    _load_builtins()
+    if name not in _REGISTRY:
+        raise ConfigError(f"unknown stereo backend '{name}' (available: {', '.join(sorted(_REGISTRY))})")
+    return _REGISTRY[name]
+
+
+def load(name: str, **config) -> StereoMatcher:
+    """Create the backend ``name`` with config keys overriding its documented defaults."""
+    cls = backend_class(name)
+    return cls(make_config(name, cls.Config, config))
