@@ -27,7 +27,7 @@ class FlowConfig:
     """Dense optical flow run on each cubemap face."""
 
     method: str = "dis"
-    """Flow backend name (``omnivo.vo.flow.FLOW_BACKENDS``)."""
+    """Flow backend name (``omnivo.vo.flow.flow_backends()``)."""
     preset: str = "fast"
     """OpenCV DIS preset: ``ultrafast``, ``fast`` or ``medium``."""
 
@@ -37,7 +37,7 @@ class MatchingConfig:
     """Cubemap projection, keypoint selection and the forward-backward check."""
 
     face_size: int = 0
-    """Cubemap face side in pixels; 0 = ``ERP width / 4`` (about the ERP's angular resolution)."""
+    """Cubemap face side in pixels; 0 = the ERP's angular resolution at the face centre."""
     face_fov_deg: float = 110.0
     """Field of view of each face (> 90° makes neighbouring faces overlap; keypoints are picked
     only inside the face's own 90° core, so a match may leave the core and stay on the face)."""
