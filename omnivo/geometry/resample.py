@@ -1,0 +1,146 @@
+"""Resampling ERP images at arbitrary index coordinates with ``cv2.remap``, seam- and pole-aware.
+
+An ERP image is first padded with ``ERP_PAD`` pixels on every side whose content is what the
+sphere really has there:
+
+- columns: wrapped around (longitude seam) when the image covers 360° of longitude, else the
+  edge column replicated;
+- rows above the top edge of a full sphere: the rows below the north pole seen half a turn away
+  (row −1−i at column u is row i at column u + W/2), and likewise below the bottom edge; rows
+  of a partial field of view replicate the edge row.
+
+Bilinear (or bicubic) sampling of the padded image is then correct across the seam and the
+poles.  Sample positions outside a partial field of view give 0 and are flagged invalid.
+Index coordinates follow ``erp.py`` (integer = pixel centre), as ``cv2.remap`` expects.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .erp import fov_radians, is_full_sphere
+
+ERP_PAD = 4
+"""Pixels of wrapped / pole / replicated border added around an ERP image before remapping
+(bilinear needs 1, bicubic 2, Lanczos 4)."""
+
+CV_MAX_SIDE = 32767
+"""``cv2.remap`` asserts every side of its source and destination is below SHRT_MAX."""
+
+REMAP_DTYPES = (np.uint8, np.uint16, np.int16, np.float32, np.float64)
+"""Image dtypes ``cv2.remap`` accepts."""
+
+_OUTSIDE = -64.0
+"""Map coordinate far enough outside the padded image that every interpolation reads the 0 border."""
+
+
+def _half_turn(rows: np.ndarray) -> np.ndarray:
+    """rows: (n, W[, C]) of a full-longitude ERP → the same rows rotated by 180° of longitude.
+
+    Output column u holds input position u + W/2 (an average of two columns for odd W).
+    """
+    w = rows.shape[1]
+    if w % 2 == 0:
+        return np.roll(rows, -(w // 2), axis=1)
+    a = np.roll(rows, -(w // 2), axis=1).astype(np.float64)
+    b = np.roll(rows, -(w // 2 + 1), axis=1).astype(np.float64)
+    mid = 0.5 * (a + b)
+    if np.issubdtype(rows.dtype, np.integer):
+        mid = np.rint(mid)
+    return mid.astype(rows.dtype)
+
+
+def pad_erp(img: np.ndarray, pad: int = ERP_PAD, fov_deg=None) -> np.ndarray:
+    """Pad an ERP image by ``pad`` pixels on every side with its true spherical neighbourhood.
+
+    img: (H, W[, C]).  Returns (H + 2·pad, W + 2·pad[, C]); original pixel (u, v) lands at
+    (u + pad, v + pad).  See the module docstring for what the border holds.
+    """
+    img = np.asarray(img)
+    h, w = img.shape[:2]
+    if pad > min(h, w):
+        raise ValueError(f"pad {pad} larger than the ERP image {h}x{w}")
+    full_lon = is_full_sphere(fov_deg)
+    _, _, lat0, lat1 = fov_radians(fov_deg)
+    out = np.empty((h + 2 * pad, w + 2 * pad) + img.shape[2:], img.dtype)
+    out[pad:pad + h, pad:pad + w] = img
+    north = full_lon and lat0 == -np.pi / 2
+    south = full_lon and lat1 == np.pi / 2
+    out[:pad, pad:pad + w] = _half_turn(img[:pad])[::-1] if north else img[:1]
+    out[pad + h:, pad:pad + w] = _half_turn(img[h - pad:][::-1]) if south else img[h - 1:]
+    if full_lon:
+        out[:, :pad] = out[:, w:w + pad]
+        out[:, pad + w:] = out[:, pad:2 * pad]
+    else:
+        out[:, :pad] = out[:, pad:pad + 1]
+        out[:, pad + w:] = out[:, pad + w - 1:pad + w]
+    return out
+
+
+def remap(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, interpolation: int = cv2.INTER_LINEAR,
+          border_mode: int = cv2.BORDER_CONSTANT) -> np.ndarray:
+    """``cv2.remap`` that keeps a trailing channel axis of size 1 and checks the dtype.
+
+    img: (h, w[, C]) of a dtype in ``REMAP_DTYPES``; map_x, map_y: (H', W') float32 index
+    coordinates into img.  Returns (H', W'[, C]); outside positions read 0 (BORDER_CONSTANT).
+    """
+    img = np.asarray(img)
+    if img.dtype.type not in REMAP_DTYPES:
+        raise ValueError(f"image dtype {img.dtype} not supported by cv2.remap; use one of "
+                         f"{[np.dtype(t).name for t in REMAP_DTYPES]}")
+    if np.shares_memory(map_x, map_y):
+        map_y = map_y.copy()   # cv2.remap (OpenCV 5.1) misreads the tail when both maps alias
+    out = cv2.remap(np.ascontiguousarray(img), map_x, map_y, interpolation, borderMode=border_mode,
+                    borderValue=0)
+    return out.reshape(map_x.shape + img.shape[2:])
+
+
+def _layout_2d(shape: tuple[int, ...]) -> tuple[int, int]:
+    """Shape (*) of sample positions → the 2D (rows, cols) layout handed to ``cv2.remap``."""
+    if len(shape) == 0:
+        rows, cols = 1, 1
+    elif len(shape) == 1:
+        rows, cols = 1, shape[0]
+    else:
+        rows, cols = int(np.prod(shape[:-1])), shape[-1]
+    if rows >= CV_MAX_SIDE or cols >= CV_MAX_SIDE:
+        raise ValueError(f"{shape} sample positions do not fit cv2.remap's {CV_MAX_SIDE} pixel limit")
+    return rows, cols
+
+
+class ErpSampler:
+    """Precomputed lookup that samples an H×W ERP image at fixed index coordinates (u, v).
+
+    u, v: (*) index coordinates into the ERP image (``erp.ray_to_pixel`` output).  For a
+    full-longitude image u wraps around; positions outside a partial field of view are invalid
+    and sample 0.  ``sampler(img)`` costs one padding copy and one ``cv2.remap``.
+
+    Attributes: ``shape`` (*), ``valid`` (*) bool, ``map_x`` / ``map_y`` float32 maps into the
+    padded image (2D layout for cv2).
+    """
+
+    def __init__(self, height: int, width: int, u, v, fov_deg=None):
+        u = np.asarray(u, dtype=np.float64)
+        v = np.asarray(v, dtype=np.float64)
+        u, v = np.broadcast_arrays(u, v)
+        self.height, self.width, self.fov_deg = int(height), int(width), fov_deg
+        self.shape = u.shape
+        if is_full_sphere(fov_deg):
+            u = np.mod(u + 0.5, width) - 0.5
+            in_u = np.isfinite(u)
+        else:
+            in_u = (u >= -0.5) & (u <= width - 0.5)
+        self.valid = in_u & (v >= -0.5) & (v <= height - 0.5)
+        layout = _layout_2d(self.shape)
+        self.map_x = np.where(self.valid, u + ERP_PAD, _OUTSIDE).astype(np.float32).reshape(layout)
+        self.map_y = np.where(self.valid, v + ERP_PAD, _OUTSIDE).astype(np.float32).reshape(layout)
+
+    def __call__(self, img: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
+        """img: (H, W[, C]) → samples (*shape[, C]) of img's dtype; invalid positions are 0."""
+        img = np.asarray(img)
+        if img.shape[:2] != (self.height, self.width):
+            raise ValueError(f"ERP image of shape {img.shape} does not match the sampler's "
+                             f"{self.height}x{self.width}")
+        out = remap(pad_erp(img, ERP_PAD, self.fov_deg), self.map_x, self.map_y, interpolation)
+        return out.reshape(self.shape + img.shape[2:])
