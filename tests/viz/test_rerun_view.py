@@ -1,0 +1,263 @@
+"""RerunLogger: save a few synthetic frames to an .rrd, read it back with the rerun SDK, check it."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from omnivo.errors import InputError
+from omnivo.geometry.poses import make_pose, exp_so3
+from omnivo.viz import rerun_view as rv
+
+pytest.importorskip("rerun")
+
+H, W, FACE = 32, 64, 16
+NUM_FRAMES = 4
+NUM_MATCHES = 40
+DT = 0.1
+KEYFRAME_EVERY = 2
+
+
+@dataclass
+class RrdContent:
+    """What an .rrd holds: per entity the frame indices and time values of its temporal rows (sorted
+    by frame), the static entities, the component columns per entity (one list of instances per
+    row), and the blueprint's views (space origin → view class)."""
+
+    frames: dict[str, list[int]]
+    times: dict[str, list[float]]
+    static: set[str]
+    columns: dict[str, dict[str, list]]
+    views: dict[str, str]
+
+    def last(self, entity: str, column: str):
+        return self.columns[entity][column][-1]
+
+
+def read_rrd(path) -> RrdContent:
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(path)
+    frames, times, columns, static = {}, {}, {}, set()
+    for chunk in reader.stream():
+        batch = chunk.to_record_batch()
+        entity = chunk.entity_path.lstrip("/")
+        names = batch.schema.names
+        if chunk.is_static:
+            static.add(entity)
+            continue
+        frames.setdefault(entity, []).extend(batch.column(rv.FRAME_TIMELINE).to_pylist())
+        if rv.TIME_TIMELINE in names:
+            times.setdefault(entity, []).extend(
+                t.total_seconds() for t in batch.column(rv.TIME_TIMELINE).to_pylist()
+            )
+        for name in names:
+            if ":" in name:
+                columns.setdefault(entity, {}).setdefault(name, []).extend(batch.column(name).to_pylist())
+    order = {e: np.argsort(f, kind="stable") for e, f in frames.items()}
+    for entity, idx in order.items():
+        frames[entity] = [frames[entity][i] for i in idx]
+        if entity in times:
+            times[entity] = [times[entity][i] for i in idx]
+        for name, values in columns.get(entity, {}).items():
+            columns[entity][name] = [values[i] for i in idx]
+    views = {}
+    (blueprint,) = reader.blueprints()
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:space_origin" in batch.schema.names:
+            (origin,) = batch.column("ViewBlueprint:space_origin").to_pylist()[-1]
+            (kind,) = batch.column("ViewBlueprint:class_identifier").to_pylist()[-1]
+            views[origin.lstrip("/")] = kind
+    return RrdContent(frames, times, static, columns, views)
+
+
+def fake_views(rng, count=NUM_FRAMES, gt_offset=None):
+    """Frames moving 0.1 m along z and turning a little; ground truth = estimate in another world."""
+    gt_offset = make_pose(exp_so3(np.array([0.3, -0.2, 0.1])), np.array([5.0, 1.0, -2.0])) \
+        if gt_offset is None else gt_offset
+    views = []
+    for i in range(count):
+        T = make_pose(exp_so3(np.array([0.0, 0.05 * i, 0.0])), np.array([0.02 * i, 0.0, 0.1 * i]))
+        inlier = rng.random(NUM_MATCHES) < 0.7
+        matches = rv.CubemapMatches(
+            faces=rng.integers(0, 256, (6, FACE, FACE), dtype=np.uint8),
+            face=rng.integers(0, 6, NUM_MATCHES),
+            xy_ref=rng.uniform(0, FACE - 1, (NUM_MATCHES, 2)),
+            xy_cur=rng.uniform(0, FACE - 1, (NUM_MATCHES, 2)),
+            inlier=inlier,
+        )
+        depth = rng.uniform(0.5, 5.0, (H, W)).astype(np.float32)
+        depth[0] = 0.0
+        keyframe = i - i % KEYFRAME_EVERY
+        views.append(rv.FrameView(
+            index=i, timestamp=DT * i, status="ok", num_matches=NUM_MATCHES, num_inliers=int(inlier.sum()),
+            top=rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
+            bottom=rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
+            disparity=rng.uniform(0, 4, (H, W)).astype(np.float32), depth=depth,
+            uncertainty=rng.uniform(0.1, 2.0, (H, W)).astype(np.float32), valid=depth > 0,
+            matches=matches, T_world_cam=T, T_world_cam_gt=gt_offset @ T,
+            keyframe_index=keyframe, keyframe_points=rng.normal(size=(100 + keyframe, 3)),
+            keyframe_colors=rng.integers(0, 256, (100 + keyframe, 3), dtype=np.uint8),
+        ))
+    return views
+
+
+@pytest.fixture(scope="module")
+def recording(tmp_path_factory):
+    """Four frames and a final mesh saved to an .rrd; returns (views, content)."""
+    o3d = pytest.importorskip("open3d")
+    path = tmp_path_factory.mktemp("rrd") / "sub" / "run.rrd"
+    views = fake_views(np.random.default_rng(0))
+    mesh = o3d.geometry.TriangleMesh.create_box(1.0, 2.0, 3.0)
+    mesh.paint_uniform_color([0.2, 0.4, 0.6])
+    with rv.RerunLogger(f"save:{path}") as logger:
+        for view in views:
+            logger(view)
+        logger.log_final(mesh=mesh)
+        assert logger.frames_logged == NUM_FRAMES
+    return views, read_rrd(path)
+
+
+class TestParseMode:
+    @pytest.mark.parametrize("mode, expected", [
+        ("spawn", rv.RerunMode("spawn")),
+        ("serve", rv.RerunMode("serve")),
+        ("serve:9877", rv.RerunMode("serve", port=9877)),
+        ("save:out/run.rrd", rv.RerunMode("save", path=rv.Path("out/run.rrd"))),
+    ])
+    def test_valid(self, mode, expected):
+        assert rv.parse_mode(mode) == expected
+
+    @pytest.mark.parametrize("mode", ["", "save", "save:", "save:run.txt", "save:.rrd", "serve:http", "spawn:1", "web"])
+    def test_invalid_names_argument(self, mode):
+        with pytest.raises(InputError, match="--rerun"):
+            rv.parse_mode(mode)
+
+
+class TestMosaic:
+    def test_tiles_in_face_order(self):
+        faces = np.arange(6, dtype=np.uint8)[:, None, None] * np.ones((6, 4, 4), np.uint8)
+        mosaic = rv.cubemap_mosaic(faces)
+        assert mosaic.shape == (8, 12)
+        for k in range(6):
+            x0, y0 = rv.tile_origin(k, 4)
+            assert np.all(mosaic[y0:y0 + 4, x0:x0 + 4] == k)
+
+    def test_tile_origin_vectorised(self):
+        x0, y0 = rv.tile_origin(np.array([0, 2, 3, 5]), 10)
+        np.testing.assert_array_equal(x0, [0, 20, 0, 20])
+        np.testing.assert_array_equal(y0, [0, 0, 10, 10])
+
+
+class TestRecording:
+    def test_entities(self, recording):
+        _, rrd = recording
+        per_frame = {
+            *(f"images/{name}" for name in rv.IMAGE_NAMES),
+            rv.CUBEMAP_INLIERS, rv.CUBEMAP_OUTLIERS, rv.CUBEMAP_FLOW, rv.CAMERA, rv.TRAJECTORY_EST,
+            rv.TRAJECTORY_GT, rv.FRAME_LOG, *(f"{rv.STATS}/{name}" for name in rv.STAT_NAMES),
+        }
+        assert set(rrd.frames) == per_frame | {rv.KEYFRAMES, rv.KEYFRAME_POINTS, rv.MAP_MESH}
+        for entity in per_frame:
+            assert rrd.frames[entity] == list(range(NUM_FRAMES)), entity
+            assert rrd.times[entity] == pytest.approx([DT * i for i in range(NUM_FRAMES)]), entity
+        assert {rv.WORLD, rv.CAMERA} <= rrd.static
+
+    def test_keyframe_points_only_when_keyframe_changes(self, recording):
+        views, rrd = recording
+        keyframes = sorted({v.keyframe_index for v in views})
+        assert rrd.frames[rv.KEYFRAME_POINTS] == keyframes
+        sizes = [len(p) for p in rrd.columns[rv.KEYFRAME_POINTS]["Points3D:positions"]]
+        assert sizes == [100 + k for k in keyframes]
+        kf_positions = np.array(rrd.last(rv.KEYFRAMES, "Points3D:positions"))
+        np.testing.assert_allclose(kf_positions, [views[k].T_world_cam[:3, 3] for k in keyframes], atol=1e-6)
+
+    def test_trajectories(self, recording):
+        views, rrd = recording
+        est = np.array(rrd.last(rv.TRAJECTORY_EST, "LineStrips3D:strips")[0])
+        gt = np.array(rrd.last(rv.TRAJECTORY_GT, "LineStrips3D:strips")[0])
+        expected = np.array([v.T_world_cam[:3, 3] for v in views])
+        np.testing.assert_allclose(est, expected, atol=1e-6)
+        # ground truth lives in another world; it is shown through the first frame's poses
+        np.testing.assert_allclose(gt, expected, atol=1e-5)
+        first_strip = rrd.columns[rv.TRAJECTORY_EST]["LineStrips3D:strips"][0][0]
+        assert len(first_strip) == 1
+
+    def test_camera_pose(self, recording):
+        views, rrd = recording
+        np.testing.assert_allclose(rrd.last(rv.CAMERA, "Transform3D:translation")[0], views[-1].T_world_cam[:3, 3],
+                                   atol=1e-6)
+        mat = np.array(rrd.last(rv.CAMERA, "Transform3D:mat3x3")[0]).reshape(3, 3, order="F")  # column-major
+        np.testing.assert_allclose(mat, views[-1].T_world_cam[:3, :3], atol=1e-6)
+
+    def test_matches_split_and_offset(self, recording):
+        views, rrd = recording
+        m = views[-1].matches
+        inliers = np.array(rrd.last(rv.CUBEMAP_INLIERS, "Points2D:positions"))
+        outliers = np.array(rrd.last(rv.CUBEMAP_OUTLIERS, "Points2D:positions"))
+        assert len(inliers) == m.inlier.sum() and len(outliers) == (~m.inlier).sum()
+        x0, y0 = rv.tile_origin(m.face[m.inlier], FACE)
+        np.testing.assert_allclose(inliers, m.xy_cur[m.inlier] + np.stack([x0, y0], -1), atol=1e-4)
+        assert len(rrd.last(rv.CUBEMAP_FLOW, "LineStrips2D:strips")) == m.inlier.sum()
+
+    def test_stats_and_log(self, recording):
+        views, rrd = recording
+        inliers = [s[0] for s in rrd.columns[f"{rv.STATS}/inliers"]["Scalars:scalars"]]
+        assert inliers == [v.num_inliers for v in views]
+        text = [row[0] for row in rrd.columns[rv.FRAME_LOG]["TextLog:text"]]
+        assert text[2].startswith("frame 2, t=0.200s, ok") and "new keyframe" in text[2]
+        assert "new keyframe" not in text[1]
+
+    def test_mesh(self, recording):
+        _, rrd = recording
+        assert rrd.frames[rv.MAP_MESH] == [NUM_FRAMES - 1]  # logged at the last frame's time
+        assert len(rrd.last(rv.MAP_MESH, "Mesh3D:vertex_positions")) == 8
+        assert len(rrd.last(rv.MAP_MESH, "Mesh3D:triangle_indices")) == 12
+
+    def test_blueprint_sent(self, recording):
+        _, rrd = recording
+        assert rrd.views[rv.WORLD] == "3D"
+        assert all(rrd.views[f"images/{name}"] == "2D" for name in rv.IMAGE_NAMES)
+        assert rrd.views[rv.STATS] == "TimeSeries"
+        assert rrd.views[rv.FRAME_LOG] == "TextLog"
+
+
+class TestLogger:
+    def test_final_trajectory_replaces_estimate(self, tmp_path):
+        path = tmp_path / "final.rrd"
+        views = fake_views(np.random.default_rng(1), count=2)
+        optimised = np.stack([make_pose(np.eye(3), np.array([0.0, 0.0, z])) for z in (0.0, 0.5)])
+
+        @dataclass
+        class Run:
+            poses: np.ndarray
+
+        with rv.RerunLogger(f"save:{path}", rv.RerunConfig(jpeg_quality=None)) as logger:
+            for view in views:
+                logger.log_frame(view)
+            logger.log_final(Run(optimised))
+        rrd = read_rrd(path)
+        np.testing.assert_allclose(rrd.last(rv.TRAJECTORY_EST, "LineStrips3D:strips")[0], optimised[:, :3, 3])
+        assert "Image:buffer" in rrd.columns["images/top"]  # raw images with jpeg_quality=None
+
+    def test_missing_fields_are_skipped(self, tmp_path):
+        path = tmp_path / "sparse.rrd"
+        with rv.RerunLogger(f"save:{path}") as logger:
+            logger.log_frame(rv.FrameView(index=0, status="lost"))
+            logger.log_frame(rv.FrameView(index=1, bottom=np.zeros((H, W, 3), np.uint8)))
+        rrd = read_rrd(path)
+        assert set(rrd.frames) == {rv.FRAME_LOG, "images/bottom"}
+        assert rrd.columns[rv.FRAME_LOG]["TextLog:level"] == [["WARN"], ["INFO"]]
+
+    def test_mesh_file_missing(self, tmp_path):
+        with rv.RerunLogger(f"save:{tmp_path / 'm.rrd'}") as logger:
+            with pytest.raises(InputError, match="nope.ply"):
+                logger.log_mesh(tmp_path / "nope.ply")
+
+    def test_unknown_frame_type(self, tmp_path):
+        with rv.RerunLogger(f"save:{tmp_path / 'u.rrd'}") as logger:
+            with pytest.raises(InputError, match="int"):
+                logger.log_frame(3)
