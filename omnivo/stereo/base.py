@@ -32,7 +32,7 @@ from ..geometry.spherical_stereo import disparity_px_to_depth
 MAX_CACHED_GEOMETRIES = 4
 """Lookup-table sets kept per matcher (one per distinct image geometry seen recently)."""
 
-_BUILTIN_MODULES = ("sgbm",)
+_BUILTIN_MODULES = ("sgbm", "cubemap_backend")
 """Modules of this package that register built-in backends (imported on first registry use)."""
 
 

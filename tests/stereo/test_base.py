@@ -13,7 +13,7 @@ from omnivo.stereo.base import MAX_CACHED_GEOMETRIES, RigGeometry, StereoResult
 
 class TestRegistry:
     def test_builtins_available(self):
-        assert "sgbm" in stereo.available()
+        assert {"sgbm", "cubemap"} <= set(stereo.available())
 
     def test_unknown_backend_names_the_choices(self):
         with pytest.raises(ConfigError, match="unknown stereo backend 'nope'.*sgbm"):
