@@ -38,6 +38,7 @@ it to a :class:`FrameView` (plain arrays); the rest only knows :class:`FrameView
 
 from __future__ import annotations
 
+import dataclasses
 import time
 import urllib.parse
 import uuid
@@ -49,6 +50,7 @@ import cv2
 import numpy as np
 
 from omnivo.errors import InputError
+from omnivo.geometry.poses import transform_points
 from omnivo.viz import colormaps
 
 MODES = ("spawn", "serve", "save")
@@ -93,8 +95,8 @@ INLIER_RGB = (0, 220, 0)
 OUTLIER_RGB = (255, 40, 40)
 FLOW_RGB = (255, 255, 0)
 STAT_RGB = {"matches": (40, 120, 255), "inliers": INLIER_RGB}
-LOST_STATUSES = frozenset({"lost", "failed", "fallback", "no_stereo", "textureless", "black"})
-"""Frame statuses logged as warnings."""
+LOST_STATUS = "lost"
+"""Status of a frame the tracker could not align (``omnivo.vo.odometry.STATUS_LOST``): logged as a warning."""
 
 
 @dataclass(frozen=True)
@@ -150,14 +152,12 @@ def parse_mode(mode: str) -> RerunMode:
 
 @dataclass
 class CubemapMatches:
-    """Matches of one frame drawn on the current frame's cubemap faces (face pixel index coords).
+    """Matches of one frame, drawn on the current frame's cubemap faces (face pixel index coords).
 
-    faces: (F, N, N[, 3]) uint8 face images (grey or RGB) of the current bottom image.
     face: (M,) int face of each match; xy_ref, xy_cur: (M, 2) its position in the reference
     (keyframe) and current frame on that face; inlier: (M,) bool.
     """
 
-    faces: np.ndarray
     face: np.ndarray
     xy_ref: np.ndarray
     xy_cur: np.ndarray
@@ -169,14 +169,17 @@ class FrameView:
     """Everything logged for one frame; any field may be None (it is then not logged).
 
     top, bottom: (H, W, 3) uint8; disparity (px), depth (m, 0 = invalid), uncertainty (px): (H, W);
-    valid: (H, W) bool; T_world_cam, T_world_cam_gt: (4, 4) (ground truth in its own world);
-    keyframe_points: (P, 3) in the estimate's world frame, keyframe_colors: (P, 3) uint8;
-    keyframe_index: index of the frame that is the current keyframe.
+    valid: (H, W) bool; faces: (F, N, N[, 3]) uint8 cubemap faces (grey or RGB) of the bottom
+    image, on which ``matches`` are drawn; T_world_cam, T_world_cam_gt: (4, 4) (ground truth in
+    its own world); keyframe_points: (P, 3) in the estimate's world frame, keyframe_colors:
+    (P, 3) uint8; keyframe_index: the frame that is the current keyframe; note: free text for
+    the frame log (why a frame was lost or became a keyframe).
     """
 
     index: int
     timestamp: float | None = None
     status: str = "ok"
+    note: str = ""
     num_matches: int | None = None
     num_inliers: int | None = None
     top: np.ndarray | None = None
@@ -185,6 +188,7 @@ class FrameView:
     depth: np.ndarray | None = None
     uncertainty: np.ndarray | None = None
     valid: np.ndarray | None = None
+    faces: np.ndarray | None = None
     matches: CubemapMatches | None = None
     T_world_cam: np.ndarray | None = None
     T_world_cam_gt: np.ndarray | None = None
@@ -193,11 +197,29 @@ class FrameView:
     keyframe_colors: np.ndarray | None = None
 
 
-def frame_view(frame_result: Any) -> FrameView:
-    """The tracker's per-frame result → :class:`FrameView` (a FrameView passes through)."""
-    if isinstance(frame_result, FrameView):
-        return frame_result
-    raise InputError(f"cannot visualise a {type(frame_result).__name__}")
+def frame_view(result: Any) -> FrameView:
+    """The tracker's :class:`omnivo.vo.odometry.FrameResult` → :class:`FrameView` (a FrameView
+    passes through).  The only code that knows FrameResult's fields (duck-typed: viz does not
+    import vo).  Keyframe points go to the world frame and are coloured by their distance to the
+    keyframe camera (the depth colour map: lighter = closer).
+    """
+    if isinstance(result, FrameView):
+        return result
+    try:
+        stereo, m = result.stereo, result.matches
+        points_kf = np.asarray(result.keyframe_points, dtype=np.float64).reshape(-1, 3)
+        return FrameView(
+            index=result.index, timestamp=result.timestamp, status=result.status, note=result.reason,
+            num_matches=result.counts.get("matches"), num_inliers=result.counts.get("inliers"),
+            top=result.top, bottom=result.bottom, disparity=stereo.disparity, depth=stereo.depth,
+            uncertainty=stereo.uncertainty, valid=stereo.valid, faces=result.faces,
+            matches=None if m is None else CubemapMatches(m.face, m.xy_ref, m.xy_tgt, result.match_inliers),
+            T_world_cam=result.T_world_cam, keyframe_index=result.keyframe_index,
+            keyframe_points=transform_points(result.keyframe_T_world_cam, points_kf),
+            keyframe_colors=colormaps.colorize_depth(np.linalg.norm(points_kf, axis=1)),
+        )
+    except AttributeError as e:
+        raise InputError(f"cannot visualise a {type(result).__name__}: {e}") from None
 
 
 def make_blueprint():
@@ -253,18 +275,27 @@ def _subsample(count: int, limit: int) -> np.ndarray:
 class RerunLogger:
     """Logs an odometry run to rerun; see the module docstring for modes, entities and timelines.
 
-    mode: ``spawn`` | ``serve[:PORT]`` | ``save:PATH.rrd``.  hold_serve: in ``serve`` mode,
-    ``close()`` keeps serving until Ctrl-C (what a command line wants; a library caller
-    usually does not).
+    mode: ``spawn`` | ``serve[:PORT]`` | ``save:PATH.rrd``.  ground_truth: (N, 4, 4) T_world_cam
+    of frame index 0 … N−1 in any world (a sequence's ``gt_poses``), drawn next to the estimate
+    for frames whose result carries none.  hold_serve: in ``serve`` mode, ``close()`` keeps
+    serving until Ctrl-C (what a command line wants; a library caller usually does not).
     """
 
-    def __init__(self, mode: str, config: RerunConfig | None = None, *, hold_serve: bool = False):
+    def __init__(
+        self,
+        mode: str,
+        config: RerunConfig | None = None,
+        *,
+        ground_truth: np.ndarray | None = None,
+        hold_serve: bool = False,
+    ):
         import rerun as rr
 
         self._rr = rr
         self.mode = parse_mode(mode)
         self.config = config or RerunConfig()
         self.hold_serve = hold_serve
+        self.ground_truth = None if ground_truth is None else np.asarray(ground_truth, dtype=np.float64)
         self.viewer_url: str | None = None
         self.rec = rr.RecordingStream(self.config.application_id, recording_id=uuid.uuid4())
         self._open_sink(make_blueprint())
@@ -306,9 +337,12 @@ class RerunLogger:
     def log_frame(self, frame_result: Any) -> None:
         """Log one tracked frame (a tracker ``FrameResult`` or a :class:`FrameView`)."""
         view = frame_view(frame_result)
+        gt = self.ground_truth
+        if view.T_world_cam_gt is None and gt is not None and 0 <= view.index < len(gt):
+            view = dataclasses.replace(view, T_world_cam_gt=gt[view.index])
         self._set_time(view.index, view.timestamp)
         self._log_images(view)
-        self._log_matches(view.matches)
+        self._log_matches(view)
         self._log_poses(view)
         self._log_keyframe(view)
         self._log_stats(view)
@@ -342,17 +376,20 @@ class RerunLogger:
         if view.uncertainty is not None:
             low, high = cfg.uncertainty_range_px or (None, None)
             images["uncertainty"] = colormaps.colorize_uncertainty(view.uncertainty, view.valid, low, high)
-        if view.matches is not None:
-            images["cubemap"] = cubemap_mosaic(view.matches.faces)
+        if view.faces is not None:
+            images["cubemap"] = cubemap_mosaic(view.faces)
         for name, rgb in images.items():
             if rgb is not None:
                 self.rec.log(f"images/{name}", self._image(rgb))
 
-    def _log_matches(self, matches: CubemapMatches | None) -> None:
-        if matches is None:
+    def _log_matches(self, view: FrameView) -> None:
+        """Matches on the face mosaic; a mosaic without matches clears the previous frame's."""
+        if view.faces is None:
             return
         rr, rec, radius = self._rr, self.rec, self.config.match_radius_px
-        n = np.asarray(matches.faces).shape[1]
+        n = np.asarray(view.faces).shape[1]
+        matches = view.matches or CubemapMatches(np.zeros(0, int), np.zeros((0, 2)), np.zeros((0, 2)),
+                                                 np.zeros(0, bool))
         face = np.asarray(matches.face, dtype=np.intp)
         offset = np.stack(tile_origin(face, n), axis=-1).astype(np.float64)
         cur = np.asarray(matches.xy_cur, dtype=np.float64).reshape(-1, 2) + offset
@@ -408,9 +445,9 @@ class RerunLogger:
             parts.append(f"t={view.timestamp:.3f}s")
         parts.append(view.status)
         parts += [f"{value} {name}" for name, value in counts.items() if value is not None]
-        if view.keyframe_index == view.index:
-            parts.append("new keyframe")
-        level = rr.TextLogLevel.WARN if view.status in LOST_STATUSES else rr.TextLogLevel.INFO
+        if view.note:
+            parts.append(view.note)
+        level = rr.TextLogLevel.WARN if view.status == LOST_STATUS else rr.TextLogLevel.INFO
         rec.log(FRAME_LOG, rr.TextLog(", ".join(parts), level=level))
 
     # --- end of run ---------------------------------------------------------------------------

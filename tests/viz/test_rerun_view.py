@@ -83,7 +83,6 @@ def fake_views(rng, count=NUM_FRAMES, gt_offset=None):
         T = make_pose(exp_so3(np.array([0.0, 0.05 * i, 0.0])), np.array([0.02 * i, 0.0, 0.1 * i]))
         inlier = rng.random(NUM_MATCHES) < 0.7
         matches = rv.CubemapMatches(
-            faces=rng.integers(0, 256, (6, FACE, FACE), dtype=np.uint8),
             face=rng.integers(0, 6, NUM_MATCHES),
             xy_ref=rng.uniform(0, FACE - 1, (NUM_MATCHES, 2)),
             xy_cur=rng.uniform(0, FACE - 1, (NUM_MATCHES, 2)),
@@ -93,12 +92,13 @@ def fake_views(rng, count=NUM_FRAMES, gt_offset=None):
         depth[0] = 0.0
         keyframe = i - i % KEYFRAME_EVERY
         views.append(rv.FrameView(
-            index=i, timestamp=DT * i, status="ok", num_matches=NUM_MATCHES, num_inliers=int(inlier.sum()),
+            index=i, timestamp=DT * i, status="tracked", num_matches=NUM_MATCHES, num_inliers=int(inlier.sum()),
+            note="new keyframe" if keyframe == i else "",
             top=rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
             bottom=rng.integers(0, 256, (H, W, 3), dtype=np.uint8),
             disparity=rng.uniform(0, 4, (H, W)).astype(np.float32), depth=depth,
             uncertainty=rng.uniform(0.1, 2.0, (H, W)).astype(np.float32), valid=depth > 0,
-            matches=matches, T_world_cam=T, T_world_cam_gt=gt_offset @ T,
+            faces=rng.integers(0, 256, (6, FACE, FACE), dtype=np.uint8), matches=matches, T_world_cam=T, T_world_cam_gt=gt_offset @ T,
             keyframe_index=keyframe, keyframe_points=rng.normal(size=(100 + keyframe, 3)),
             keyframe_colors=rng.integers(0, 256, (100 + keyframe, 3), dtype=np.uint8),
         ))
@@ -208,7 +208,7 @@ class TestRecording:
         inliers = [s[0] for s in rrd.columns[f"{rv.STATS}/inliers"]["Scalars:scalars"]]
         assert inliers == [v.num_inliers for v in views]
         text = [row[0] for row in rrd.columns[rv.FRAME_LOG]["TextLog:text"]]
-        assert text[2].startswith("frame 2, t=0.200s, ok") and "new keyframe" in text[2]
+        assert text[2] == f"frame 2, t=0.200s, tracked, {NUM_MATCHES} matches, {views[2].num_inliers} inliers, new keyframe"
         assert "new keyframe" not in text[1]
 
     def test_mesh(self, recording):
@@ -261,3 +261,73 @@ class TestLogger:
         with rv.RerunLogger(f"save:{tmp_path / 'u.rrd'}") as logger:
             with pytest.raises(InputError, match="int"):
                 logger.log_frame(3)
+
+    def test_mosaic_without_matches_clears_points(self, tmp_path):
+        path = tmp_path / "clear.rrd"
+        first, second = fake_views(np.random.default_rng(2), count=2)
+        second = rv.dataclasses.replace(second, matches=None)
+        with rv.RerunLogger(f"save:{path}") as logger:
+            logger(first)
+            logger(second)
+        rrd = read_rrd(path)
+        assert rrd.frames[rv.CUBEMAP_INLIERS] == [0, 1]
+        assert len(rrd.last(rv.CUBEMAP_INLIERS, "Points2D:positions")) == 0
+
+    def test_ground_truth_from_sequence_poses(self, tmp_path):
+        path = tmp_path / "gt.rrd"
+        views = [rv.dataclasses.replace(v, T_world_cam_gt=None) for v in fake_views(np.random.default_rng(3), 3)]
+        T_gt_world_est = make_pose(exp_so3(np.array([0.0, 1.0, 0.0])), np.array([1.0, 2.0, 3.0]))
+        gt = np.stack([T_gt_world_est @ v.T_world_cam for v in views[:2]])  # frame 2 has no ground truth
+        with rv.RerunLogger(f"save:{path}", ground_truth=gt) as logger:
+            for view in views:
+                logger(view)
+        rrd = read_rrd(path)
+        strip = np.array(rrd.last(rv.TRAJECTORY_GT, "LineStrips3D:strips")[0])
+        np.testing.assert_allclose(strip, [v.T_world_cam[:3, 3] for v in views[:2]], atol=1e-5)
+        assert views[0].T_world_cam_gt is None  # the caller's views are not modified
+
+
+class TestFrameResultAdapter:
+    """frame_view on the tracker's real FrameResult (skipped when omnivo.vo is not there)."""
+
+    def make_result(self, rng):
+        odometry = pytest.importorskip("omnivo.vo.odometry")
+        from omnivo.stereo import StereoResult
+        from omnivo.vo.matching import Matches
+
+        m = 10
+        matches = Matches(index=np.arange(m), face=rng.integers(0, 6, m), xy_ref=rng.uniform(0, FACE, (m, 2)),
+                          xy_tgt=rng.uniform(0, FACE, (m, 2)), rays_ref=np.zeros((m, 3)), rays_tgt=np.zeros((m, 3)),
+                          keypoints=m, dropped_border=0, fb_rejected=0)
+        depth = rng.uniform(1, 3, (H, W)).astype(np.float32)
+        stereo = StereoResult(disparity=1 / depth, depth=depth, uncertainty=np.full((H, W), 0.5, np.float32),
+                              valid=np.ones((H, W), bool))
+        T_world_kf = make_pose(np.eye(3), np.array([1.0, 0.0, 0.0]))
+        return odometry.FrameResult(
+            index=3, name="000003", timestamp=0.3, status=odometry.STATUS_LOST, is_keyframe=False, keyframe_index=1,
+            T_world_cam=np.eye(4), top=np.zeros((H, W, 3), np.uint8), bottom=np.zeros((H, W, 3), np.uint8),
+            stereo=stereo, faces=np.zeros((6, FACE, FACE), np.uint8), keyframe_faces=np.zeros((6, FACE, FACE), np.uint8),
+            matches=matches, match_inliers=np.arange(m) < 6, keyframe_T_world_cam=T_world_kf,
+            keyframe_points=np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 4.0]]),
+            counts={"matches": m, "inliers": 6}, reason="alignment failed: too few inliers")
+
+    def test_mapping(self):
+        result = self.make_result(np.random.default_rng(4))
+        view = rv.frame_view(result)
+        assert (view.index, view.timestamp, view.status, view.keyframe_index) == (3, 0.3, rv.LOST_STATUS, 1)
+        assert (view.num_matches, view.num_inliers, view.note) == (10, 6, result.reason)
+        assert view.depth is result.stereo.depth and view.faces is result.faces
+        np.testing.assert_array_equal(view.matches.xy_cur, result.matches.xy_tgt)
+        np.testing.assert_array_equal(view.matches.inlier, result.match_inliers)
+        np.testing.assert_allclose(view.keyframe_points, [[1.0, 0.0, 1.0], [1.0, 0.0, 4.0]])  # world frame
+        near, far = np.asarray(view.keyframe_colors, dtype=int).sum(axis=1)
+        assert near > far  # coloured by distance to the keyframe camera: the nearer point is lighter
+
+    def test_logged_as_warning(self, tmp_path):
+        path = tmp_path / "real.rrd"
+        with rv.RerunLogger(f"save:{path}") as logger:
+            logger(self.make_result(np.random.default_rng(5)))
+        rrd = read_rrd(path)
+        assert rrd.columns[rv.FRAME_LOG]["TextLog:level"] == [["WARN"]]
+        assert len(rrd.last(rv.CUBEMAP_OUTLIERS, "Points2D:positions")) == 4
+
