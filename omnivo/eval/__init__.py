@@ -1,1 +1,10 @@
-"""omnivo.eval"""
+"""omnivo.eval: evaluation against ground truth.
+
+Trajectories: :func:`evaluate` (RTE, RRE, ATE equal to evo's CLI figures) → :class:`TrajectoryMetrics`;
+``omnivo.eval.files.evaluate_files`` for files, ``omnivo.eval.report.write_report`` for a report folder,
+``omnivo.eval.batch`` for tables of many runs.
+"""
+
+from omnivo.eval.trajectory import ErrorSeries, ErrorStats, TrajectoryMetrics, evaluate
+
+__all__ = ["ErrorSeries", "ErrorStats", "TrajectoryMetrics", "evaluate"]

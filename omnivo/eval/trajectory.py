@@ -190,12 +190,14 @@ def associate(
         try:
             ref, est = sync.associate_trajectories(traj_ref, traj_est, max_diff=max_diff)
         except sync.SyncException as exc:
-            raise InputError(f"no poses of {_name(traj_est)} match {_name(traj_ref)} in time: {exc}") from exc
+            raise InputError(
+                f"no poses of {_name(traj_est, 'estimate')} match {_name(traj_ref, 'ground truth')} in time: {exc}"
+            ) from exc
         return ref, est, np.array(est.timestamps, dtype=np.float64), True
     if traj_ref.num_poses != traj_est.num_poses:
         raise InputError(
-            f"poses without timestamps are associated by index, but {_name(traj_ref)} has {traj_ref.num_poses} "
-            f"poses and {_name(traj_est)} has {traj_est.num_poses}"
+            f"poses without timestamps are associated by index, but {_name(traj_ref, 'ground truth')} has "
+            f"{traj_ref.num_poses} poses and {_name(traj_est, 'estimate')} has {traj_est.num_poses}"
         )
     timed_side = traj_est if est_timed else traj_ref if ref_timed else None
     stamps = np.arange(traj_ref.num_poses, dtype=np.float64) if timed_side is None else timed_side.timestamps
@@ -213,7 +215,9 @@ def align_trajectory(est: PosePath3D, ref: PosePath3D, align: str) -> tuple[Pose
     try:
         R, t, s = aligned.align(ref, correct_scale=align == "sim3")
     except geometry.GeometryException as exc:
-        raise InputError(f"cannot {align}-align {_name(est)} to {_name(ref)}: {exc}") from exc
+        raise InputError(
+            f"cannot {align}-align {_name(est, 'estimate')} to {_name(ref, 'ground truth')}: {exc}"
+        ) from exc
     return aligned, lie_algebra.sim3(R, t, s), float(s)
 
 
@@ -232,7 +236,9 @@ def relative_errors(
         try:
             rpe.process_data((ref, est))
         except (filters.FilterException, metrics.MetricsException) as exc:
-            raise InputError(f"cannot compute relative errors of {_name(est)} with delta {delta} {delta_unit}: {exc}") from exc
+            raise InputError(
+                f"cannot compute relative errors of {_name(est, 'estimate')} with delta {delta} {delta_unit}: {exc}"
+            ) from exc
         series.append(ErrorSeries.from_values(rpe.error, stamps[rpe.delta_ids]))
     return series[0], series[1]
 
@@ -253,5 +259,5 @@ def _check_arguments(delta: float, delta_unit: str, align: str, max_diff: float)
     return float(delta)
 
 
-def _name(traj: PosePath3D) -> str:
-    return traj.name or "trajectory"
+def _name(traj: PosePath3D, role: str) -> str:
+    return traj.name or f"the {role}"

@@ -1,1 +1,1 @@
-"""omnivo.viz"""
+"""omnivo.viz: pictures. ``omnivo.viz.plots``: matplotlib (Agg) PNG figures of trajectory evaluations."""
