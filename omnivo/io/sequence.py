@@ -375,39 +375,51 @@ class SequenceWriter:
         if not ok:
             raise InputError(f"frame {self._count}: {what} must be given for every frame or for none")
 
-    def add(self, top, bottom, *, timestamp=None, pose=None, depth=None, extras=None) -> str:
-        """Add one frame (top/bottom (H, W, 3) uint8 RGB) → its name; see the class docstring."""
-        if self._closed:
-            raise InputError(f"{self.root}: writer is closed")
-        name = f"{self._count:0{FRAME_NAME_DIGITS}d}"
-        top = self._check_image("top", top)
-        bottom = self._check_image("bottom", bottom)
+    def _check_extras(self, extras) -> dict[str, np.ndarray]:
+        arrays = dict(extras or {})
+        bad = sorted(k for k in arrays if k in RESERVED_DIRS or not k or "/" in k or "\\" in k or k.startswith("."))
+        if bad:
+            raise InputError(f"frame {self._count}: extras folder name(s) not allowed: {', '.join(bad)}")
+        return {k: np.asarray(v) for k, v in arrays.items()}
+
+    def _check_frame(self, timestamp, pose, depth) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Check the per-frame extras against the frames before → (pose (4, 4), depth (H, W) float32)."""
         self._all_or_none("timestamp", timestamp is not None, len(self._times))
         self._all_or_none("pose", pose is not None, len(self._poses))
         self._all_or_none("depth", depth is not None, self._depth_count)
         if timestamp is not None and self._times and float(timestamp) <= self._times[-1]:
             raise InputError(f"frame {self._count}: timestamp {timestamp!r} is not after {self._times[-1]!r}")
-        if pose is not None and np.asarray(pose).shape != (4, 4):
-            raise InputError(f"frame {self._count}: pose must be (4, 4), got {np.asarray(pose).shape}")
+        if pose is not None:
+            pose = np.asarray(pose, dtype=np.float64)
+            if pose.shape != (4, 4) or not np.all(np.isfinite(pose)):
+                raise InputError(f"frame {self._count}: pose must be a finite (4, 4) matrix, got shape {pose.shape}")
         if depth is not None:
             depth = np.asarray(depth, dtype=np.float32)
-            if depth.shape != (self._size[1], self._size[0]):
-                raise InputError(f"frame {self._count}: depth shape {depth.shape}, expected {(self._size[1], self._size[0])}")
-        arrays = dict(extras or {})
-        bad = sorted(k for k in arrays if k in RESERVED_DIRS or not k or "/" in k or "\\" in k or k.startswith("."))
-        if bad:
-            raise InputError(f"frame {self._count}: extras folder name(s) not allowed: {', '.join(bad)}")
+            expected = (self._size[1], self._size[0])
+            if depth.shape != expected:
+                raise InputError(f"frame {self._count}: depth shape {depth.shape}, expected {expected}")
+        return pose, depth
+
+    def add(self, top, bottom, *, timestamp=None, pose=None, depth=None, extras=None) -> str:
+        """Add one frame (top/bottom (H, W, 3) uint8 RGB) → its name; see the class docstring."""
+        if self._closed:
+            raise InputError(f"{self.root}: writer is closed")
+        top = self._check_image("top", top)
+        bottom = self._check_image("bottom", bottom)
+        pose, depth = self._check_frame(timestamp, pose, depth)
+        arrays = self._check_extras(extras)
         if depth is not None:
             arrays[DEPTH_DIR] = depth
+        name = f"{self._count:0{FRAME_NAME_DIGITS}d}"
         write_rgb(self.root / TOP_DIR / f"{name}.png", top)
         write_rgb(self.root / BOTTOM_DIR / f"{name}.png", bottom)
         for folder, array in arrays.items():
             (self.root / folder).mkdir(exist_ok=True)
-            np.save(self.root / folder / f"{name}.npy", np.asarray(array), allow_pickle=False)
+            np.save(self.root / folder / f"{name}.npy", array, allow_pickle=False)
         if timestamp is not None:
             self._times.append(float(timestamp))
         if pose is not None:
-            self._poses.append(np.asarray(pose, dtype=np.float64))
+            self._poses.append(pose)
         self._depth_count += depth is not None
         self._count += 1
         return name

@@ -212,6 +212,12 @@ class TestSequenceErrors:
             seq[1].depth_gt
         assert str(path) in str(e.value)
 
+    def test_depth_not_float(self, make_sequence):
+        root = make_sequence(n=1, depth=True)
+        np.save(root / "depth" / "000000.npy", np.ones((HEIGHT, WIDTH), np.uint16))
+        with pytest.raises(SequenceError, match="must be float"):
+            open_sequence(root)[0].depth_gt
+
     def test_depth_unreadable(self, make_sequence):
         root = make_sequence(n=1, depth=True)
         path = root / "depth" / "000000.npy"

@@ -137,6 +137,13 @@ class TestWriterErrors:
         with pytest.raises(InputError, match=f"expected {WIDTH}x{HEIGHT}"):
             w.add(random_image(rng, 4, 8), random_image(rng, 4, 8))
 
+    @pytest.mark.parametrize("pose", [np.eye(3), np.full((4, 4), np.nan)])
+    def test_bad_pose(self, tmp_path, pose):
+        rng = np.random.default_rng(0)
+        w = SequenceWriter(tmp_path / "s", CALIB)
+        with pytest.raises(InputError, match="pose must be a finite"):
+            w.add(random_image(rng), random_image(rng), pose=pose)
+
     def test_bad_depth_shape(self, tmp_path):
         rng = np.random.default_rng(0)
         w = SequenceWriter(tmp_path / "s", CALIB)
