@@ -39,9 +39,12 @@ it to a :class:`FrameView` (plain arrays); the rest only knows :class:`FrameView
 from __future__ import annotations
 
 import dataclasses
+import shutil
+import sys
 import time
 import urllib.parse
 import uuid
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -61,6 +64,7 @@ WEB_PORT = 9090
 """Port of the web viewer in ``serve`` mode."""
 DEFAULT_GRPC_PORT = 9876
 """rerun's default gRPC port (``serve`` without a port)."""
+VIEWER_EXECUTABLE = "rerun"
 SERVE_POLL_S = 0.5
 """Sleep between checks for Ctrl-C while ``close()`` keeps a ``serve`` recording available."""
 
@@ -315,7 +319,7 @@ class RerunLogger:
             mode.path.parent.mkdir(parents=True, exist_ok=True)
             rec.save(mode.path, default_blueprint=blueprint)
         elif mode.kind == "spawn":
-            rec.spawn(default_blueprint=blueprint)
+            self._rr.spawn(executable_path=_viewer_executable(), recording=rec, default_blueprint=blueprint)
         else:
             port = mode.port or DEFAULT_GRPC_PORT
             grpc_url = rec.serve_grpc(grpc_port=port, default_blueprint=blueprint)
@@ -479,7 +483,10 @@ class RerunLogger:
         if self._closed:
             return
         self._closed = True
-        self.rec.flush()
+        try:
+            self.rec.flush()
+        except RuntimeError as e:  # e.g. a spawned viewer that could not start (no display)
+            warnings.warn(f"rerun: the viewer did not receive all data: {e}", RuntimeWarning, stacklevel=2)
         if self.mode.kind == "serve" and self.hold_serve:
             print(f"rerun: still serving at {self.viewer_url}; press Ctrl-C to stop")
             try:
@@ -494,6 +501,22 @@ class RerunLogger:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _viewer_executable() -> str:
+    """Path of the rerun viewer: on PATH, next to this Python (an inactive venv), or in ``rerun_cli``."""
+    found = shutil.which(VIEWER_EXECUTABLE) or shutil.which(VIEWER_EXECUTABLE, path=str(Path(sys.executable).parent))
+    if found:
+        return found
+    try:
+        import rerun_cli
+    except ImportError:
+        rerun_cli = None
+    bundled = None if rerun_cli is None else Path(rerun_cli.__file__).with_name(VIEWER_EXECUTABLE)
+    if bundled is not None and bundled.is_file():
+        return str(bundled)
+    raise InputError(f"--rerun spawn: the '{VIEWER_EXECUTABLE}' viewer was not found (pip install rerun-sdk); "
+                     f"use --rerun save:PATH.rrd or --rerun serve instead")
 
 
 def _final_poses(run_result: Any) -> np.ndarray | None:
