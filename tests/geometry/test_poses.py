@@ -1,0 +1,132 @@
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from omnivo.geometry.poses import (
+    compose,
+    euler_rig_rotation,
+    exp_so3,
+    invert,
+    log_so3,
+    make_pose,
+    pose_from_quat,
+    pose_to_quat,
+    relative,
+    rotation_angle,
+    transform_points,
+)
+
+from .synthetic import FEW_EXAMPLES
+
+seeds = st.integers(0, 2 ** 16)
+
+
+def _random_poses(seed, n=5):
+    rng = np.random.default_rng(seed)
+    omega = rng.normal(size=(n, 3))
+    omega *= rng.uniform(0, 3.0, (n, 1)) / np.linalg.norm(omega, axis=1, keepdims=True)   # angles < π
+    return make_pose(exp_so3(omega), rng.normal(size=(n, 3)) * 5)
+
+
+class TestMakePose:
+    def test_layout(self):
+        T = make_pose(np.eye(3) * 2, [1.0, 2.0, 3.0])
+        np.testing.assert_array_equal(T, [[2, 0, 0, 1], [0, 2, 0, 2], [0, 0, 2, 3], [0, 0, 0, 1]])
+
+    def test_broadcasts(self):
+        assert make_pose(np.eye(3), np.zeros((4, 3))).shape == (4, 4, 4)
+
+
+class TestInvert:
+    @FEW_EXAMPLES
+    @given(seed=seeds)
+    def test_round_trip_and_identity(self, seed):
+        T = _random_poses(seed)
+        np.testing.assert_allclose(invert(invert(T)), T, atol=1e-12)
+        np.testing.assert_allclose(T @ invert(T), np.broadcast_to(np.eye(4), T.shape), atol=1e-12)
+
+    def test_known_value(self):
+        T = make_pose(exp_so3([0.0, 0.0, math.pi / 2]), [1.0, 0.0, 0.0])   # x → y, then +1 x
+        np.testing.assert_allclose(invert(T) @ [1.0, 1.0, 0.0, 1.0], [1.0, 0.0, 0.0, 1.0], atol=1e-15)
+
+
+class TestCompose:
+    @FEW_EXAMPLES
+    @given(seed=seeds)
+    def test_associative_and_matches_matmul(self, seed):
+        a, b, c = _random_poses(seed, 3)
+        np.testing.assert_allclose(compose(a, b, c), a @ b @ c, atol=1e-12)
+        np.testing.assert_allclose(compose(compose(a, b), c), compose(a, compose(b, c)), atol=1e-12)
+
+
+class TestRelative:
+    @FEW_EXAMPLES
+    @given(seed=seeds)
+    def test_chains(self, seed):
+        T_w_a, T_w_b = _random_poses(seed, 2)
+        T_a_b = relative(T_w_a, T_w_b)
+        np.testing.assert_allclose(T_w_a @ T_a_b, T_w_b, atol=1e-12)
+
+
+class TestTransformPoints:
+    def test_matches_homogeneous_product(self):
+        T = _random_poses(1, 2)
+        p = np.random.default_rng(2).normal(size=(2, 7, 3))
+        expected = np.einsum("bij,bnj->bni", T, np.concatenate([p, np.ones((2, 7, 1))], -1))[..., :3]
+        np.testing.assert_allclose(transform_points(T, p), expected, atol=1e-12)
+
+    def test_single_transform(self):
+        T = make_pose(np.eye(3), [0.0, -0.3, 0.0])
+        np.testing.assert_allclose(transform_points(T, np.zeros((1, 3))), [[0.0, -0.3, 0.0]])
+
+
+class TestQuaternions:
+    @FEW_EXAMPLES
+    @given(seed=seeds)
+    def test_round_trip(self, seed):
+        T = _random_poses(seed)
+        t, q = pose_to_quat(T)
+        assert (q[:, 3] >= 0).all()
+        np.testing.assert_allclose(np.linalg.norm(q, axis=1), 1.0, atol=1e-12)
+        np.testing.assert_allclose(pose_from_quat(t, q), T, atol=1e-12)
+
+    def test_hamilton_xyzw_known_value(self):
+        s = math.sqrt(0.5)
+        T = pose_from_quat([1.0, 2.0, 3.0], [0.0, 0.0, s, s])          # 90° about +z
+        np.testing.assert_allclose(T[:3, :3] @ [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], atol=1e-15)
+        np.testing.assert_allclose(T[:3, 3], [1.0, 2.0, 3.0])
+
+    def test_negative_w_is_flipped(self):
+        _, q = pose_to_quat(pose_from_quat(np.zeros(3), [0.1, 0.2, 0.3, -0.927]))
+        assert q[3] > 0
+
+
+class TestSo3:
+    @FEW_EXAMPLES
+    @given(seed=seeds)
+    def test_exp_log_round_trip_and_angle(self, seed):
+        R = _random_poses(seed)[:, :3, :3]
+        omega = log_so3(R)
+        np.testing.assert_allclose(exp_so3(omega), R, atol=1e-12)
+        np.testing.assert_allclose(rotation_angle(R), np.linalg.norm(omega, axis=1), atol=1e-7)
+
+    def test_known_values(self):
+        np.testing.assert_allclose(exp_so3([math.pi / 2, 0.0, 0.0]) @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-15)
+        assert rotation_angle(np.eye(3)) == pytest.approx(0.0)
+        assert rotation_angle(np.diag([1.0, -1.0, -1.0])) == pytest.approx(math.pi)
+
+
+class TestEulerRigRotation:
+    def test_yaw_turns_forward_to_the_right(self):
+        # y is down: a positive yaw about +y turns +z towards +x (the ERP longitude direction)
+        np.testing.assert_allclose(euler_rig_rotation(0, 0, 90) @ [0.0, 0.0, 1.0], [1.0, 0.0, 0.0], atol=1e-15)
+
+    def test_composition_order(self):
+        roll, pitch, yaw = 10.0, -20.0, 35.0
+        Rz = exp_so3([0.0, 0.0, math.radians(roll)])
+        Rx = exp_so3([math.radians(pitch), 0.0, 0.0])
+        Ry = exp_so3([0.0, math.radians(yaw), 0.0])
+        np.testing.assert_allclose(euler_rig_rotation(roll, pitch, yaw), Ry @ Rx @ Rz, atol=1e-15)
