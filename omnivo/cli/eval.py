@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from omnivo.eval.trajectory import ALIGN_METHODS, DEFAULT_DELTA, DEFAULT_MAX_DIFF, DELTA_UNITS
 from omnivo.io.trajectory_files import AUTO, FORMATS
-from omnivo.viz.plots import DEFAULT_UP, UP_AXES
+from omnivo.viz.plots import DEFAULT_VERTICAL, VERTICALS
 
 
 def register(subparsers) -> None:
@@ -28,8 +28,8 @@ def register(subparsers) -> None:
         "--max-diff", type=float, default=DEFAULT_MAX_DIFF, help="max timestamp difference to associate (s)"
     )
     p.add_argument(
-        "--up", choices=UP_AXES, default=DEFAULT_UP,
-        help="world axis pointing up, for the figures (default -y: camera-frame world; +z for TUM RGB-D)",
+        "--vertical", choices=VERTICALS, default=DEFAULT_VERTICAL,
+        help="the world's vertical axis, for the figures (default y-down: our camera-frame world; z-up for TUM RGB-D)",
     )
     p.set_defaults(func=run)
 
@@ -46,7 +46,7 @@ def run(args) -> int:
     print(format_metrics_table(metrics))
     if args.out:
         report = write_report(
-            metrics, args.out, gt_name=args.gt, est_name=args.est, up=args.up, max_diff=args.max_diff
+            metrics, args.out, gt_name=args.gt, est_name=args.est, vertical=args.vertical, max_diff=args.max_diff
         )
         print(f"wrote {report.metrics_json}, {report.report_md} and {len(report.figures)} figures")
     return 0

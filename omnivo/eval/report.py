@@ -88,13 +88,13 @@ def write_report(
     *,
     gt_name: str = "ground truth",
     est_name: str = "estimate",
-    up: str = plots.DEFAULT_UP,
+    vertical: str = plots.DEFAULT_VERTICAL,
     max_diff: float | None = None,
 ) -> EvalReport:
     """Write metrics.json, the figures and report.md into ``folder`` (created); see the module doc."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    figures = _write_figures(metrics, folder, up)
+    figures = _write_figures(metrics, folder, vertical)
     metrics_json = folder / METRICS_FILE
     summary = {**metrics.to_dict(), "files": {"gt": gt_name, "estimate": est_name}}
     metrics_json.write_text(json.dumps(summary, indent=2) + "\n")
@@ -103,14 +103,15 @@ def write_report(
     return EvalReport(folder=folder, metrics_json=metrics_json, report_md=report_md, figures=figures)
 
 
-def _write_figures(metrics: TrajectoryMetrics, folder: Path, up: str) -> dict[str, Path]:
+def _write_figures(metrics: TrajectoryMetrics, folder: Path, vertical: str) -> dict[str, Path]:
     x_label = "time since first matched pose (s)" if metrics.timed else "pose index"
     t0 = metrics.stamps[0]
     est_label = "estimate" if metrics.align == "none" else f"estimate ({metrics.align}-aligned)"
     paths = {key: folder / name for key, (name, _) in FIGURES.items()}
     for view in ("top", "side"):
         plots.plot_trajectory_view(
-            metrics.ref_xyz, metrics.est_xyz, paths[f"trajectory_{view}"], view=view, up=up, est_label=est_label
+            metrics.ref_xyz, metrics.est_xyz, paths[f"trajectory_{view}"],
+            view=view, vertical=vertical, est_label=est_label,
         )
     plots.plot_relative_errors(
         metrics.rte.stamps - t0, metrics.rte.values, metrics.rre.stamps - t0, metrics.rre.values,

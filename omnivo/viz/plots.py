@@ -3,9 +3,9 @@
 Every figure is ``FIGURE_SIZE_IN`` at ``DPI``, i.e. ``FIGURE_SIZE_PX`` pixels.  Inputs are plain
 arrays, so any caller can plot; ``omnivo.eval.report`` draws them for ``omnivo eval --out``.
 
-World "up": the camera frame is x right, y DOWN, z forward, and the estimated world is the first
-camera frame, so by default the ground plane is x–z and up is −y (``up="-y"``).  Pass the axis
-that points up in another world (``"+z"`` for TUM RGB-D / ROS ground truth).
+World vertical: the camera frame is x right, y DOWN, z forward, and the estimated world is the first
+camera frame, so by default the ground plane is x–z and up is −y (``vertical="y-down"``).  Name the
+vertical axis of another world (``"z-up"`` for TUM RGB-D / ROS ground truth).
 """
 
 from __future__ import annotations
@@ -25,8 +25,9 @@ FIGURE_SIZE_IN = (8.0, 6.0)
 DPI = 100
 FIGURE_SIZE_PX = (int(FIGURE_SIZE_IN[0] * DPI), int(FIGURE_SIZE_IN[1] * DPI))
 """(width, height) of every PNG written here."""
-DEFAULT_UP = "-y"
-UP_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
+DEFAULT_VERTICAL = "y-down"
+VERTICALS = ("y-down", "y-up", "z-up", "z-down", "x-up", "x-down")
+"""The world's vertical axis and where it points (no leading '-': safe as a command-line value)."""
 AXIS_NAMES = "xyz"
 REFERENCE_STYLE = {"color": "0.35", "linestyle": "--", "linewidth": 1.5, "label": "ground truth"}
 ESTIMATE_STYLE = {"color": "tab:blue", "linewidth": 1.5}
@@ -35,15 +36,15 @@ RMSE_STYLE = {"color": "black", "linestyle": "--", "linewidth": 1.0}
 MEDIAN_STYLE = {"color": "tab:green", "linestyle": ":", "linewidth": 1.2}
 
 
-def view_axes(up: str = DEFAULT_UP) -> tuple[tuple[int, int, bool], tuple[int, int, bool]]:
-    """Axes of the top and side views for a world whose ``up`` axis is one of :data:`UP_AXES`.
+def view_axes(vertical: str = DEFAULT_VERTICAL) -> tuple[tuple[int, int, bool], tuple[int, int, bool]]:
+    """Axes of the top and side views for a world whose vertical is one of :data:`VERTICALS`.
 
     Returns ``(top, side)``, each ``(horizontal axis, vertical axis, flip vertical)``: the top view
     looks down along −up with a right-handed (not mirrored) picture; the side view has up at the top.
     """
-    if up not in UP_AXES:
-        raise InputError(f"up axis must be one of {', '.join(UP_AXES)}, got {up!r}")
-    a, sign = AXIS_NAMES.index(up[1]), (1 if up[0] == "+" else -1)
+    if vertical not in VERTICALS:
+        raise InputError(f"vertical must be one of {', '.join(VERTICALS)}, got {vertical!r}")
+    a, sign = AXIS_NAMES.index(vertical[0]), (1 if vertical.endswith("-up") else -1)
     h, v = (i for i in range(3) if i != a)
     # Seen from above, screen-right × screen-up points at the viewer (= up): e_h × ±e_v = sign · e_a.
     handedness = np.cross(np.eye(3)[h], np.eye(3)[v])[a]
@@ -56,7 +57,7 @@ def plot_trajectory_view(
     path: str | Path,
     *,
     view: str = "top",
-    up: str = DEFAULT_UP,
+    vertical: str = DEFAULT_VERTICAL,
     title: str | None = None,
     est_label: str = "estimate (aligned)",
 ) -> Path:
@@ -65,7 +66,7 @@ def plot_trajectory_view(
     ref_xyz: (N, 3) and est_xyz: (M, 3) positions in the same (ground-truth) world frame, metres.
     view: ``"top"`` or ``"side"``.  Returns the path written.
     """
-    top, side = view_axes(up)
+    top, side = view_axes(vertical)
     views = {"top": top, "side": side}
     if view not in views:
         raise InputError(f"view must be 'top' or 'side', got {view!r}")
@@ -79,7 +80,7 @@ def plot_trajectory_view(
         ax.invert_yaxis()
     ax.set_xlabel(f"{AXIS_NAMES[h]} (m)")
     ax.set_ylabel(f"{AXIS_NAMES[v]} (m){', axis reversed' if flip else ''}")
-    plane = f"{AXIS_NAMES[h]}–{AXIS_NAMES[v]} plane, up = {up}"
+    plane = f"{AXIS_NAMES[h]}–{AXIS_NAMES[v]} plane, {vertical}"
     ax.set_title(title or f"{'Top' if view == 'top' else 'Side'} view ({plane})")
     ax.grid(True, alpha=0.3)
     ax.legend(loc="best")

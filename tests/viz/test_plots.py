@@ -31,23 +31,24 @@ def path_xyz():
 class TestViewAxes:
     def test_y_down_world(self):
         # The conventions' camera/world frame: ground plane x–z; up = −y, so the side view flips y.
-        assert plots.view_axes("-y") == ((0, 2, False), (0, 1, True))
+        assert plots.view_axes("y-down") == ((0, 2, False), (0, 1, True))
 
     def test_z_up_world(self):
-        assert plots.view_axes("+z") == ((0, 1, False), (0, 2, False))
+        assert plots.view_axes("z-up") == ((0, 1, False), (0, 2, False))
 
-    @pytest.mark.parametrize("up", plots.UP_AXES)
-    def test_top_view_is_not_mirrored(self, up):
+    @pytest.mark.parametrize("vertical", plots.VERTICALS)
+    def test_top_view_is_not_mirrored(self, vertical):
         # Screen right × screen up must point at the viewer, who looks down from `up`.
-        (h, v, flip), (side_h, side_v, side_flip) = plots.view_axes(up)
+        (h, v, flip), (side_h, side_v, side_flip) = plots.view_axes(vertical)
         e = np.eye(3)
-        up_vec = e["xyz".index(up[1])] * (1 if up[0] == "+" else -1)
+        axis, points_up = "xyz".index(vertical[0]), vertical.endswith("-up")
+        up_vec = e[axis] * (1 if points_up else -1)
         np.testing.assert_array_equal(np.cross(e[h], e[v] * (-1 if flip else 1)), up_vec)
-        assert (side_h, side_v) == (h, "xyz".index(up[1])) and side_flip == (up[0] == "-")
+        assert (side_h, side_v) == (h, axis) and side_flip == (not points_up)
 
-    def test_bad_up(self):
-        with pytest.raises(InputError, match="up axis"):
-            plots.view_axes("y")
+    def test_bad_vertical(self):
+        with pytest.raises(InputError, match="vertical must be one of"):
+            plots.view_axes("-y")
 
 
 class TestPlots:
