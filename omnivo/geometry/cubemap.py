@@ -34,7 +34,7 @@ import numpy as np
 
 from ._backend import as_float, is_torch, ns
 from .erp import pixel_to_ray, ray_grid, ray_to_pixel
-from .resample import ErpSampler, remap
+from .resample import ErpSampler, RemapMaps
 
 FACE_NAMES = ("front", "right", "back", "left", "up", "down")
 """Face order of every (6, …) cubemap array; their view axes are +z, +x, −z, −x, −y, +y."""
@@ -182,7 +182,9 @@ class CubemapProjector:
 
     cfg: the cubemap layout (``cfg.fov_deg`` is the FACE field of view).
     erp_height, erp_width: size of the ERP images; fov_deg: the ERP image's field of view
-    ``[lon_min, lon_max, lat_min, lat_max]`` (None = full sphere).
+    ``[lon_min, lon_max, lat_min, lat_max]`` (None = full sphere).  fixed_point: resample with
+    OpenCV's fixed-point maps (1/32 pixel positions, several times faster; see
+    ``resample.RemapMaps``) or, if False, with the float32 maps.
 
     Attributes:
         K (3, 3): face intrinsics; R_cam_face (6, 3, 3): face rotations.
@@ -191,7 +193,8 @@ class CubemapProjector:
         erp_face (H, W) int: the face each ERP pixel is read from by ``faces_to_erp``.
     """
 
-    def __init__(self, cfg: CubemapConfig, erp_height: int, erp_width: int, fov_deg=None):
+    def __init__(self, cfg: CubemapConfig, erp_height: int, erp_width: int, fov_deg=None,
+                 fixed_point: bool = True):
         self.cfg = cfg
         self.erp_height, self.erp_width, self.fov_deg = int(erp_height), int(erp_width), fov_deg
         self.K = face_intrinsics(cfg)
@@ -199,15 +202,14 @@ class CubemapProjector:
         n = cfg.face_size
         self.face_rays = face_pixel_to_ray(*_face_grid(cfg), cfg)
         u, v = ray_to_pixel(self.face_rays, self.erp_width, self.erp_height, fov_deg)
-        self._erp_sampler = ErpSampler(self.erp_height, self.erp_width, u, v, fov_deg)
+        self._erp_sampler = ErpSampler(self.erp_height, self.erp_width, u, v, fov_deg, fixed_point)
         self.face_valid = self._erp_sampler.valid
 
         face, x, y, _ = ray_to_face_pixel(ray_grid(self.erp_height, self.erp_width, fov_deg), cfg)
         self.erp_face = face
         # faces_to_erp samples an atlas of the six faces stacked vertically, (6·(N+2), N+2),
         # each padded by a one-pixel ring interpolated from the neighbouring faces.
-        self._atlas_x = (x + 1).astype(np.float32)
-        self._atlas_y = (y + 1 + face * (n + 2)).astype(np.float32)
+        self._atlas_maps = RemapMaps(x + 1, y + 1 + face * (n + 2), fixed_point)
         self._ring_dst, self._ring_src, self._ring_w = _atlas_ring(cfg)
 
     def erp_to_faces(self, img: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
@@ -235,7 +237,7 @@ class CubemapProjector:
         w = self._ring_w.reshape(self._ring_w.shape + (1,) * len(chan))
         atlas.reshape((-1,) + chan)[self._ring_dst] = _cast_like(np.sum(taps * w, axis=1), faces.dtype)
         atlas = atlas.reshape((NUM_FACES * (n + 2), n + 2) + chan)
-        return remap(atlas, self._atlas_x, self._atlas_y, interpolation, cv2.BORDER_REPLICATE)
+        return self._atlas_maps(atlas, interpolation, cv2.BORDER_REPLICATE)
 
     def face_pixels_to_erp(self, face_idx, x, y):
         """Face pixel index coordinates (face (*) or int, x, y (*)) → ERP index coordinates (u, v) (*)."""

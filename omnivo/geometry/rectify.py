@@ -142,14 +142,17 @@ class Rectifier:
 
     height, width: ERP image size, shared by inputs and rectified outputs; fov_deg: their field
     of view (None = full sphere).  With a partial field of view, rectified pixels whose ray
-    falls outside the original image are 0 and False in ``valid[camera]``.
+    falls outside the original image are 0 and False in ``valid[camera]``.  fixed_point: as in
+    ``resample.RemapMaps`` (fast 1/32-pixel fixed-point maps by default).
 
     Attributes: ``rig`` (RigRectification), ``baseline`` (m), ``valid`` {camera: (H, W) bool}
     (rectified pixels with a source pixel), ``valid_unrectified`` {camera: (H, W) bool}.
     """
 
-    def __init__(self, height: int, width: int, R_bottom_top, t_bottom_top, fov_deg=None):
+    def __init__(self, height: int, width: int, R_bottom_top, t_bottom_top, fov_deg=None,
+                 fixed_point: bool = True):
         self.height, self.width, self.fov_deg = int(height), int(width), fov_deg
+        self.fixed_point = fixed_point
         self.rig = rectifying_rotations(R_bottom_top, t_bottom_top)
         self.baseline = self.rig.baseline
         grid = ray_grid(self.height, self.width, fov_deg)
@@ -160,7 +163,7 @@ class Rectifier:
 
     def _sampler(self, source_rays: np.ndarray) -> ErpSampler:
         u, v = ray_to_pixel(source_rays, self.width, self.height, self.fov_deg)
-        return ErpSampler(self.height, self.width, u, v, self.fov_deg)
+        return ErpSampler(self.height, self.width, u, v, self.fov_deg, self.fixed_point)
 
     def rectify(self, top: np.ndarray, bottom: np.ndarray, interpolation: int = cv2.INTER_LINEAR):
         """Original ERP pair (each (H, W[, C])) → rectified pair ``(top_rect, bottom_rect)``."""

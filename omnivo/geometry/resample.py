@@ -78,22 +78,44 @@ def pad_erp(img: np.ndarray, pad: int = ERP_PAD, fov_deg=None) -> np.ndarray:
     return out
 
 
-def remap(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray, interpolation: int = cv2.INTER_LINEAR,
+def remap(img: np.ndarray, map1: np.ndarray, map2: np.ndarray, interpolation: int = cv2.INTER_LINEAR,
           border_mode: int = cv2.BORDER_CONSTANT) -> np.ndarray:
     """``cv2.remap`` that keeps a trailing channel axis of size 1 and checks the dtype.
 
-    img: (h, w[, C]) of a dtype in ``REMAP_DTYPES``; map_x, map_y: (H', W') float32 index
-    coordinates into img.  Returns (H', W'[, C]); outside positions read 0 (BORDER_CONSTANT).
+    img: (h, w[, C]) of a dtype in ``REMAP_DTYPES``; map1, map2: float32 (H', W') x and y index
+    coordinates into img, or OpenCV's fixed-point pair from ``cv2.convertMaps``.
+    Returns (H', W'[, C]); outside positions read 0 with BORDER_CONSTANT.
     """
     img = np.asarray(img)
     if img.dtype.type not in REMAP_DTYPES:
         raise ValueError(f"image dtype {img.dtype} not supported by cv2.remap; use one of "
                          f"{[np.dtype(t).name for t in REMAP_DTYPES]}")
-    if np.shares_memory(map_x, map_y):
-        map_y = map_y.copy()   # cv2.remap (OpenCV 5.1) misreads the tail when both maps alias
-    out = cv2.remap(np.ascontiguousarray(img), map_x, map_y, interpolation, borderMode=border_mode,
+    if np.may_share_memory(map1, map2):
+        map2 = map2.copy()   # cv2.remap (OpenCV 5.1) misreads the tail when both maps alias
+    out = cv2.remap(np.ascontiguousarray(img), map1, map2, interpolation, borderMode=border_mode,
                     borderValue=0)
-    return out.reshape(map_x.shape + img.shape[2:])
+    return out.reshape(map2.shape[:2] + img.shape[2:])
+
+
+class RemapMaps:
+    """Precomputed ``cv2.remap`` lookup: float32 index maps and their fixed-point version.
+
+    map_x, map_y: (H', W') index coordinates.  With ``fixed_point`` (default) every
+    interpolation but nearest uses OpenCV's fixed-point maps (positions rounded to 1/32 pixel,
+    several times faster); nearest, or ``fixed_point=False``, uses the float32 maps.
+    """
+
+    def __init__(self, map_x, map_y, fixed_point: bool = True):
+        self.map_x = np.ascontiguousarray(map_x, dtype=np.float32)
+        self.map_y = np.ascontiguousarray(map_y, dtype=np.float32)
+        self.fixed = cv2.convertMaps(self.map_x, self.map_y, cv2.CV_16SC2) if fixed_point else None
+
+    def __call__(self, img: np.ndarray, interpolation: int = cv2.INTER_LINEAR,
+                 border_mode: int = cv2.BORDER_CONSTANT) -> np.ndarray:
+        """img (h, w[, C]) → samples (H', W'[, C]) (see ``remap``)."""
+        if self.fixed is None or interpolation == cv2.INTER_NEAREST:
+            return remap(img, self.map_x, self.map_y, interpolation, border_mode)
+        return remap(img, *self.fixed, interpolation, border_mode)
 
 
 def _layout_2d(shape: tuple[int, ...]) -> tuple[int, int]:
@@ -116,11 +138,11 @@ class ErpSampler:
     full-longitude image u wraps around; positions outside a partial field of view are invalid
     and sample 0.  ``sampler(img)`` costs one padding copy and one ``cv2.remap``.
 
-    Attributes: ``shape`` (*), ``valid`` (*) bool, ``map_x`` / ``map_y`` float32 maps into the
-    padded image (2D layout for cv2).
+    Attributes: ``shape`` (*), ``valid`` (*) bool, ``maps`` (RemapMaps into the padded image,
+    2D layout for cv2; ``fixed_point`` as in RemapMaps).
     """
 
-    def __init__(self, height: int, width: int, u, v, fov_deg=None):
+    def __init__(self, height: int, width: int, u, v, fov_deg=None, fixed_point: bool = True):
         u = np.asarray(u, dtype=np.float64)
         v = np.asarray(v, dtype=np.float64)
         u, v = np.broadcast_arrays(u, v)
@@ -133,8 +155,8 @@ class ErpSampler:
             in_u = (u >= -0.5) & (u <= width - 0.5)
         self.valid = in_u & (v >= -0.5) & (v <= height - 0.5)
         layout = _layout_2d(self.shape)
-        self.map_x = np.where(self.valid, u + ERP_PAD, _OUTSIDE).astype(np.float32).reshape(layout)
-        self.map_y = np.where(self.valid, v + ERP_PAD, _OUTSIDE).astype(np.float32).reshape(layout)
+        self.maps = RemapMaps(np.where(self.valid, u + ERP_PAD, _OUTSIDE).reshape(layout),
+                              np.where(self.valid, v + ERP_PAD, _OUTSIDE).reshape(layout), fixed_point)
 
     def __call__(self, img: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
         """img: (H, W[, C]) → samples (*shape[, C]) of img's dtype; invalid positions are 0."""
@@ -142,5 +164,5 @@ class ErpSampler:
         if img.shape[:2] != (self.height, self.width):
             raise ValueError(f"ERP image of shape {img.shape} does not match the sampler's "
                              f"{self.height}x{self.width}")
-        out = remap(pad_erp(img, ERP_PAD, self.fov_deg), self.map_x, self.map_y, interpolation)
+        out = self.maps(pad_erp(img, ERP_PAD, self.fov_deg), interpolation)
         return out.reshape(self.shape + img.shape[2:])

@@ -84,7 +84,10 @@ def depth_to_disparity_px(depth, baseline: float, fov_deg=None):
 
 
 def ddepth_ddisparity_px(disparity_px, baseline: float, fov_deg=None):
-    """∂r/∂d_px (m per disparity pixel) per pixel of a disparity map (…, H, W); inf where d ≤ 0."""
+    """∂r/∂d_px (m per disparity pixel) per pixel of a disparity map (…, H, W); −inf where d ≤ 0.
+
+    The derivative is negative (depth falls as disparity grows) and tends to −inf as d → 0⁺.
+    """
     disp = np.asarray(disparity_px, dtype=np.float64)
     h = disp.shape[-2]
     scale = lat_range(fov_deg) / h

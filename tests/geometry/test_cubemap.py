@@ -34,6 +34,12 @@ def projector100():
     return CubemapProjector(CubemapConfig(face_size=128, fov_deg=100.0), 128, 256)
 
 
+@pytest.fixture(scope="module", params=[90.0, 100.0])
+def exact_projector(request):
+    """Float32 maps: no 1/32-pixel rounding, so sampling errors are the geometry's alone."""
+    return CubemapProjector(CubemapConfig(face_size=128, fov_deg=request.param), 128, 256, fixed_point=False)
+
+
 class TestCubemapConfig:
     def test_defaults(self):
         cfg = CubemapConfig()
@@ -224,8 +230,12 @@ class TestCubemapProjector:
         p = request.getfixturevalue(fixture)
         faces = p.erp_to_faces(erp_texture(128, 256))
         assert faces.shape == (6, 128, 128, 3) and faces.dtype == np.float32
+        assert psnr(faces, texture(p.face_rays)) > 40.0
+
+    def test_erp_to_faces_across_the_seam_and_the_poles(self, exact_projector):
+        p = exact_projector
+        faces = p.erp_to_faces(erp_texture(128, 256))
         truth = texture(p.face_rays)
-        assert psnr(faces, truth) > 40.0
         # The back face straddles the longitude seam, up and down are read across the poles:
         # their worst error must be that of the front face (a missing wrap or pole border
         # makes it several times larger).
@@ -253,8 +263,8 @@ class TestCubemapProjector:
         truth = texture(ray_grid(128, 256))
         assert psnr(erp, truth) > 40.0
 
-    def test_faces_to_erp_is_seamless_with_90_degree_faces(self, projector90):
-        p = projector90
+    def test_faces_to_erp_is_seamless_with_90_degree_faces(self):
+        p = CubemapProjector(CubemapConfig(face_size=128), 128, 256, fixed_point=False)
         err = np.abs(p.faces_to_erp(texture(p.face_rays).astype(np.float32)) - texture(ray_grid(128, 256)))
         err = err.max(axis=-1)
         seams = ~_seam_mask(p, 1.0)

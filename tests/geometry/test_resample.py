@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.erp import pixel_to_ray, ray_grid, ray_to_pixel
-from omnivo.geometry.resample import ErpSampler, pad_erp, remap
+from omnivo.geometry.resample import ErpSampler, RemapMaps, pad_erp, remap
 
 from .synthetic import psnr, texture
 
@@ -81,6 +81,25 @@ class TestRemap:
             remap(np.zeros((4, 4), bool), np.zeros((2, 2), np.float32), np.zeros((2, 2), np.float32))
 
 
+class TestRemapMaps:
+    def test_fixed_point_matches_float_maps_to_a_32nd_of_a_pixel(self):
+        rng = np.random.default_rng(4)
+        img = rng.random((40, 50)).astype(np.float32)
+        mx, my = rng.uniform(0, 49, (30, 20)), rng.uniform(0, 39, (30, 20))
+        fast, exact = RemapMaps(mx, my), RemapMaps(mx, my, fixed_point=False)
+        assert exact.fixed is None
+        ref = exact(img)
+        np.testing.assert_allclose(ref, remap(img, mx.astype(np.float32), my.astype(np.float32)))
+        gradient = np.abs(np.diff(img, axis=0)).max() + np.abs(np.diff(img, axis=1)).max()
+        err = np.abs(fast(img) - ref).max()
+        assert 0 < err <= gradient / 32
+
+    def test_nearest_rounds_like_the_float_maps(self):
+        img = np.arange(100, dtype=np.float32).reshape(10, 10)
+        maps = RemapMaps(np.array([[2.6, 3.4]]), np.array([[4.7, 1.2]]))
+        np.testing.assert_array_equal(maps(img, cv2.INTER_NEAREST), [[img[5, 3], img[1, 3]]])
+
+
 class TestErpSampler:
     def test_samples_rotated_sphere(self):
         h, w = 64, 128
@@ -107,7 +126,7 @@ class TestErpSampler:
     def test_shape_checks(self):
         sampler = ErpSampler(8, 16, np.zeros((2, 3, 4)), np.zeros((2, 3, 4)))
         assert sampler(np.zeros((8, 16, 2), np.float32)).shape == (2, 3, 4, 2)
-        assert sampler.map_x.shape == (6, 4)
+        assert sampler.maps.map_x.shape == (6, 4)
         with pytest.raises(ValueError, match="does not match"):
             sampler(np.zeros((8, 15), np.float32))
 
