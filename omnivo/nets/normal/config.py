@@ -1,0 +1,81 @@
+"""Configuration of the normal estimator: one dataclass per component, presets ``tiny`` and ``paper``.
+
+A model section of a YAML file names a preset and overrides any field::
+
+    model:
+      preset: tiny
+      vit: {depth: 4}
+      output_frame: camera      # the ablation's camera-frame variant
+
+Unknown keys raise :class:`~omnivo.errors.ConfigError` naming the key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Literal, Mapping
+
+from omnivo.errors import ConfigError
+from omnivo.nets.configs import from_dict, merge, to_dict
+
+from .cross_attention import CrossAttentionConfig
+from .decoder import DecoderConfig
+from .head import HeadConfig
+from .ray_embedding import RayEmbeddingConfig
+from .vit import ViTConfig
+
+HEADING_ALIGNED = "heading_aligned"
+CAMERA = "camera"
+PRESET_KEY = "preset"
+
+
+@dataclass
+class NormalNetConfig:
+    """The whole network.  Defaults = the ``tiny`` preset."""
+
+    vit: ViTConfig = field(default_factory=ViTConfig)
+    rays: RayEmbeddingConfig = field(default_factory=RayEmbeddingConfig)
+    cross: CrossAttentionConfig = field(default_factory=CrossAttentionConfig)
+    decoder: DecoderConfig = field(default_factory=DecoderConfig)
+    head: HeadConfig = field(default_factory=HeadConfig)
+    output_frame: Literal["heading_aligned", "camera"] = HEADING_ALIGNED
+    """Frame the head predicts in.  The model always returns heading-aligned normals (a camera-frame
+    prediction is rotated by the pixel's longitude), so the loss is the same; ``camera`` is the
+    paper's ablation baseline."""
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    "tiny": {},
+    "paper": {  # ViT-L backbone (DINOv2-L sizes), DPT-L-like decoder, full-resolution latent
+        "vit": {"dim": 1024, "depth": 24, "heads": 16, "feature_blocks": [5, 11, 17, 23]},
+        "rays": {"num_freqs": 16},
+        "cross": {"heads": 16, "mlp_ratio": 4.0},
+        "decoder": {"level_channels": [256, 512, 1024, 1024], "scales": [4.0, 2.0, 1.0, 0.5],
+                    "fusion_channels": 256, "out_stride": 1},
+        "head": {"hidden_channels": 64},
+    },
+}
+"""Overrides of the defaults per preset name."""
+
+
+def normal_config(section: Mapping[str, Any] | None = None, where: str = "model") -> NormalNetConfig:
+    """Model section (``{"preset": name, **overrides}``, preset default ``tiny``) → config.
+
+    Raises ConfigError for an unknown preset, an unknown key or a wrong type.
+    """
+    section = dict(section or {})
+    name = section.pop(PRESET_KEY, "tiny")
+    if name not in PRESETS:
+        raise ConfigError(f"{where}.{PRESET_KEY}: unknown preset {name!r} (known: {', '.join(PRESETS)})")
+    cfg = from_dict(NormalNetConfig, merge(PRESETS[name], section), where)
+    n_levels = len(cfg.vit.feature_blocks)
+    for key in ("level_channels", "scales"):
+        if len(getattr(cfg.decoder, key)) != n_levels:
+            raise ConfigError(f"{where}.decoder.{key}: needs one value per vit.feature_blocks "
+                              f"entry ({n_levels})")
+    return cfg
+
+
+def config_dict(cfg: NormalNetConfig) -> dict[str, Any]:
+    """Full config as a plain dict (stored in checkpoints; :func:`normal_config` reads it back)."""
+    return to_dict(cfg)

@@ -1,0 +1,273 @@
+"""Training and evaluation data of the normal estimator (stage 1).
+
+Sources are folders written by ``omnivo synth``: pairs folders (``omnivo.io.pairs``) and sequence
+folders (``omnivo.io.sequence``), found recursively under each configured path.  As in the paper,
+one image of each pair is used: the bottom (reference) image, whose ground-truth normals the
+folders hold (``normals/<name>.npy``, camera frame, 0 = invalid; for a sequence without normals/
+they are computed from depth/).
+
+Training samples get the paper's augmentation: a random resize of the whole ERP image (uniform
+width between ``resize_min`` and ``resize_max``, aspect kept), a random ``crop`` window, and
+photometric jitter.  The crop keeps each pixel's true (lon, lat).  A sample is a dict of tensors:
+``image`` (3, h, w) float in [0, 1], ``lonlat`` (2, h, w), ``normals_ha`` (3, h, w) and
+``valid`` (h, w) bool.  Training keys are ``(index, epoch)`` (what
+:class:`omnivo.train.sampler.ResumableDistributedSampler` yields): the augmentation draws come from
+``numpy.random.default_rng((seed, epoch, index))``, so a sample does not depend on the worker
+that loads it and a resumed run sees the same samples.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+
+from omnivo.errors import ConfigError, SequenceError
+from omnivo.geometry.erp import fov_radians, lonlat_grid
+from omnivo.geometry.normals import cam_to_heading_aligned, normals_from_depth
+from omnivo.nets.configs import from_dict
+
+NORMALS_DIR = "normals"
+UINT8_MAX = 255.0
+LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
+
+
+@dataclass
+class AugmentConfig:
+    """The paper's random resize and crop (scaled to the ``tiny`` budget by default) and jitter."""
+
+    resize_min: int = 256
+    """Smallest width (px) of the random resize of the whole image (paper: 512)."""
+    resize_max: int = 512
+    """Largest width (px) of the random resize (paper: 1024)."""
+    crop: tuple[int, int] = (256, 128)
+    """Training crop (width, height) in px (paper: 512 × 256 for the normal network)."""
+    brightness: float = 0.2
+    """Brightness factor uniform in [1 − b, 1 + b]."""
+    contrast: float = 0.2
+    """Contrast factor uniform in [1 − c, 1 + c]."""
+    saturation: float = 0.2
+    """Saturation factor uniform in [1 − s, 1 + s]."""
+    gamma: tuple[float, float] = (0.8, 1.25)
+    """Gamma log-uniform in this range (1, 1 = off)."""
+
+
+@dataclass
+class NormalDataConfig:
+    """The ``data`` section of a stage-1 run config."""
+
+    train: list[str] = field(default_factory=list)
+    """Folders (pairs or sequences, searched recursively) of training images."""
+    val: list[str] = field(default_factory=list)
+    """Held-out folders (other synth seeds) evaluated during and after training."""
+    eval_size: tuple[int, int] = (512, 256)
+    """Validation images are resized to this (width, height) for a full-sphere image."""
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+def data_config(section: Mapping[str, Any] | None, where: str = "data") -> NormalDataConfig:
+    """``data`` mapping → :class:`NormalDataConfig` (ConfigError for unknown keys or bad sizes)."""
+    cfg = from_dict(NormalDataConfig, section, where)
+    a = cfg.augment
+    if not 0 < a.resize_min <= a.resize_max:
+        raise ConfigError(f"{where}.augment: need 0 < resize_min <= resize_max, got {a.resize_min}, {a.resize_max}")
+    if min(a.crop) <= 0 or min(cfg.eval_size) <= 0:
+        raise ConfigError(f"{where}: crop and eval_size must be positive")
+    return cfg
+
+
+@dataclass(frozen=True)
+class ImageItem:
+    """One bottom image with ground-truth normals: its folder, kind and index there."""
+
+    root: str
+    kind: str
+    """``pairs`` or ``sequence``."""
+    index: int
+    name: str
+
+
+def _find_roots(path: Path) -> list[tuple[Path, str]]:
+    from omnivo.io.calib import CALIB_FILE
+    from omnivo.io.pairs import PAIRS_FILE
+
+    if (path / PAIRS_FILE).is_file():
+        return [(path, "pairs")]
+    if (path / CALIB_FILE).is_file():
+        return [(path, "sequence")]
+    out: list[tuple[Path, str]] = []
+    for sub in sorted(p for p in path.iterdir() if p.is_dir()):
+        out += _find_roots(sub)
+    return out
+
+
+def find_items(paths: Sequence[str | Path]) -> list[ImageItem]:
+    """All bottom images with normals under ``paths`` (pairs/sequence folders, recursively).
+
+    Raises SequenceError for a missing path or one without any usable folder.
+    """
+    from omnivo.io.pairs import open_pairs
+    from omnivo.io.sequence import open_sequence
+
+    items: list[ImageItem] = []
+    for p in map(Path, paths):
+        if not p.is_dir():
+            raise SequenceError(f"{p}: data folder not found")
+        roots = _find_roots(p)
+        if not roots:
+            raise SequenceError(f"{p}: holds no pairs folder (pairs.json) or sequence (calib.yaml)")
+        for root, kind in roots:
+            names = open_pairs(root).names if kind == "pairs" else open_sequence(root).names
+            if kind == "sequence" and not (root / NORMALS_DIR).is_dir() and not (root / "depth").is_dir():
+                raise SequenceError(f"{root}: sequence has neither normals/ nor depth/ (no ground truth)")
+            items += [ImageItem(str(root), kind, i, n) for i, n in enumerate(names)]
+    return items
+
+
+@dataclass
+class LabelledImage:
+    """A bottom image (H, W, 3) uint8, camera-frame normals (H, W, 3) float32 (0 = invalid), its FoV."""
+
+    image: np.ndarray
+    normals_cam: np.ndarray
+    fov_deg: tuple[float, float, float, float] | None
+
+
+class ItemReader:
+    """Reads :class:`ImageItem` s, keeping opened folders (one reader per DataLoader worker)."""
+
+    def __init__(self):
+        self._open: dict[str, Any] = {}
+
+    def _folder(self, item: ImageItem):
+        if item.root not in self._open:
+            from omnivo.io.pairs import open_pairs
+            from omnivo.io.sequence import open_sequence
+
+            self._open[item.root] = open_pairs(item.root) if item.kind == "pairs" else open_sequence(item.root)
+        return self._open[item.root]
+
+    def read(self, item: ImageItem) -> LabelledImage:
+        folder = self._folder(item)
+        if item.kind == "pairs":
+            s = folder.read(item.index, ("bottom", "normals"))
+            fov = folder.fov_deg
+            return LabelledImage(s.bottom, s.normals, None if fov is None else tuple(fov))
+        frame = folder[item.index]
+        fov = folder.calib.fov_deg
+        path = Path(item.root) / NORMALS_DIR / f"{item.name}.npy"
+        if path.is_file():
+            normals = np.load(path, allow_pickle=False).astype(np.float32)
+        else:
+            normals, _ = normals_from_depth(frame.depth_gt, fov)
+        return LabelledImage(frame.bottom, normals, fov)
+
+
+def _resize(image: np.ndarray, normals: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    import cv2
+
+    h, w = image.shape[:2]
+    interp = cv2.INTER_AREA if width < w else cv2.INTER_LINEAR
+    if (width, height) == (w, h):
+        return image, normals
+    return (cv2.resize(image, (width, height), interpolation=interp),
+            cv2.resize(normals, (width, height), interpolation=cv2.INTER_NEAREST))
+
+
+def photometric_jitter(image: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
+    """Brightness, contrast, saturation, gamma on (H, W, 3) float32 in [0, 1] → same."""
+    x = image * rng.uniform(1 - cfg.brightness, 1 + cfg.brightness)
+    grey = (x @ LUMA)[..., None]
+    x = grey.mean() + (x - grey.mean()) * rng.uniform(1 - cfg.contrast, 1 + cfg.contrast)
+    grey = (x @ LUMA)[..., None]
+    x = grey + (x - grey) * rng.uniform(1 - cfg.saturation, 1 + cfg.saturation)
+    lo, hi = np.log(cfg.gamma[0]), np.log(cfg.gamma[1])
+    return np.clip(x, 0.0, 1.0) ** np.float32(np.exp(rng.uniform(lo, hi)))
+
+
+def make_sample(image: np.ndarray, normals_cam: np.ndarray, fov_deg, window: tuple[int, int, int, int] | None = None) -> dict[str, torch.Tensor]:
+    """Tensors of one (already resized) image; ``window`` = (top, left, h, w) crop, None = whole.
+
+    image: (H, W, 3) uint8 or float in [0, 1]; normals_cam (H, W, 3), 0 = invalid.
+    """
+    h, w = image.shape[:2]
+    lon, lat = lonlat_grid(h, w, fov_deg, np.float32)
+    if window is not None:
+        t, l, ch, cw = window
+        sl = (slice(t, t + ch), slice(l, l + cw))
+        image, normals_cam, lon, lat = image[sl], normals_cam[sl], lon[sl], lat[sl]
+    valid = np.any(normals_cam != 0, axis=-1)
+    ha = cam_to_heading_aligned(normals_cam.astype(np.float32), lon).astype(np.float32)
+    img = image.astype(np.float32) / UINT8_MAX if image.dtype == np.uint8 else image.astype(np.float32)
+    return {
+        "image": torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1))),
+        "lonlat": torch.from_numpy(np.ascontiguousarray(np.stack([lon, lat]))),
+        "normals_ha": torch.from_numpy(np.ascontiguousarray(ha.transpose(2, 0, 1))),
+        "valid": torch.from_numpy(np.ascontiguousarray(valid)),
+    }
+
+
+def eval_size_for(fov_deg, eval_size: tuple[int, int]) -> tuple[int, int]:
+    """(width, height) of a validation image: ``eval_size`` scaled by the image's angular extent."""
+    lon0, lon1, lat0, lat1 = fov_radians(fov_deg)
+    w = max(1, round(eval_size[0] * (lon1 - lon0) / (2 * np.pi)))
+    h = max(1, round(eval_size[1] * (lat1 - lat0) / np.pi))
+    return w, h
+
+
+def centre_crop_window(width: int, height: int, fov_deg, crop_deg: tuple[float, float]) -> tuple[int, int, int, int]:
+    """(top, left, h, w) pixel window of the centred ``crop_deg`` = (lon span, lat span) region."""
+    lon0, lon1, lat0, lat1 = np.degrees(fov_radians(fov_deg))
+    cw = min(width, round(width * crop_deg[0] / (lon1 - lon0)))
+    ch = min(height, round(height * crop_deg[1] / (lat1 - lat0)))
+    return (height - ch) // 2, (width - cw) // 2, ch, cw
+
+
+class NormalTrainDataset(torch.utils.data.Dataset):
+    """Augmented training crops; keys are ``(index, epoch)`` tuples (module docstring)."""
+
+    def __init__(self, items: list[ImageItem], cfg: AugmentConfig, seed: int):
+        self.items, self.cfg, self.seed = items, cfg, seed
+        self.reader = ItemReader()
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, key: tuple[int, int]) -> dict[str, torch.Tensor]:
+        index, epoch = key
+        rng = np.random.default_rng((self.seed, epoch, index))
+        li = self.reader.read(self.items[index])
+        h, w = li.image.shape[:2]
+        cw, ch = self.cfg.crop
+        width = int(rng.integers(self.cfg.resize_min, self.cfg.resize_max + 1))
+        scale = max(width / w, cw / w, ch / h)
+        rw, rh = max(cw, round(w * scale)), max(ch, round(h * scale))
+        image, normals = _resize(li.image, li.normals_cam, rw, rh)
+        top, left = int(rng.integers(0, rh - ch + 1)), int(rng.integers(0, rw - cw + 1))
+        img = photometric_jitter(image.astype(np.float32) / UINT8_MAX, rng, self.cfg)
+        return make_sample(img, normals, li.fov_deg, (top, left, ch, cw))
+
+
+class NormalEvalDataset(torch.utils.data.Dataset):
+    """Whole images resized to ``eval_size`` (scaled by their FoV), optionally centre-cropped.
+
+    crop_deg: (lon span, lat span) in degrees of a centred crop (the paper's 180° × 180°), or None.
+    """
+
+    def __init__(self, items: list[ImageItem], eval_size: tuple[int, int], crop_deg: tuple[float, float] | None = None):
+        self.items, self.eval_size, self.crop_deg = items, eval_size, crop_deg
+        self.reader = ItemReader()
+
+    def __len__(self) -> int:
+        return len(self.items)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        li = self.reader.read(self.items[index])
+        w, h = eval_size_for(li.fov_deg, self.eval_size)
+        image, normals = _resize(li.image, li.normals_cam, w, h)
+        window = None if self.crop_deg is None else centre_crop_window(w, h, li.fov_deg, self.crop_deg)
+        return make_sample(image, normals, li.fov_deg, window)
+
