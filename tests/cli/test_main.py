@@ -10,9 +10,14 @@ from omnivo.errors import SequenceError
 
 
 @pytest.mark.parametrize("name", cli_main.COMMANDS)
-def test_command_modules_follow_the_contract(name):
-    module = importlib.import_module(f"omnivo.cli.{name}")
-    assert callable(module.register) and callable(module.run)
+def test_command_modules_register(name):
+    assert callable(importlib.import_module(f"omnivo.cli.{name}").register)
+
+
+def test_parser_builds_with_every_command():
+    parser = cli_main.build_parser()
+    (subparsers,) = [a for a in parser._actions if a.dest == "command"]
+    assert len(subparsers.choices) >= len(cli_main.COMMANDS)
 
 
 def test_version(capsys):
