@@ -1,0 +1,113 @@
+"""``omnivo synth pairs|sequence|bench``: synthetic omnidirectional training pairs and VO sequences."""
+
+from __future__ import annotations
+
+import dataclasses
+import shlex
+import sys
+
+from omnivo.errors import InputError
+
+LAYOUT_CHOICES = ("realistic", "indoor", "outdoor", "chaotic", "mixed")
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"512x256"`` → (512, 256); InputError naming --size otherwise."""
+    try:
+        w, h = (int(x) for x in text.lower().split("x"))
+    except ValueError:
+        raise InputError(f"--size {text!r}: expected WIDTHxHEIGHT, e.g. 512x256") from None
+    if w <= 0 or h <= 0:
+        raise InputError(f"--size {text!r}: width and height must be positive")
+    return w, h
+
+
+def _common(p, default_layout: str) -> None:
+    p.add_argument("--size", default="512x256", help="ERP size WIDTHxHEIGHT (default 512x256)")
+    p.add_argument("--layout", default=default_layout, choices=LAYOUT_CHOICES,
+                   help=f"scene layout (default {default_layout})")
+    p.add_argument("--seed", type=int, default=0, help="random seed (same seed → identical files)")
+    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("synth", help="render synthetic top-bottom ERP pairs and sequences")
+    sub = p.add_subparsers(dest="synth_command", metavar="WHAT", required=True)
+
+    pp = sub.add_parser("pairs", help="training pairs with depth, disparity, masks and normals")
+    pp.add_argument("out", help="output folder (see docs/readme_synth.md for the layout)")
+    pp.add_argument("--count", type=int, required=True, help="number of pairs")
+    pp.add_argument("--pairs-per-scene", type=int, default=4, help="rigs per random scene (default 4)")
+    _common(pp, "mixed")
+    pp.set_defaults(func=run_pairs)
+
+    ps = sub.add_parser("sequence", help="a VO sequence with ground-truth poses, depth and scene mesh")
+    ps.add_argument("out", help="output sequence folder")
+    ps.add_argument("--frames", type=int, default=40, help="number of frames (default 40)")
+    ps.add_argument("--speed", type=float, default=0.8, help="cruise speed in m/s, 0.2–1.5 (default 0.8)")
+    ps.add_argument("--baseline", type=float, default=0.2, help="rig baseline in m (default 0.2)")
+    ps.add_argument("--fps", type=float, default=10.0, help="frame rate (default 10)")
+    ps.add_argument("--jpeg-quality", type=int, default=None, help="store images as JPEG of this quality")
+    ps.add_argument("--no-depth", action="store_true", help="do not write depth/")
+    ps.add_argument("--no-extras", action="store_true", help="do not write gt_disparity/ and normals/")
+    _common(ps, "indoor")
+    ps.set_defaults(func=run_sequence)
+
+    pb = sub.add_parser("bench", help="measure pairs per second (writes results/synth_bench.json)")
+    pb.add_argument("--count", type=int, default=24, help="pairs to render (default 24)")
+    pb.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
+    pb.add_argument("--size", default="512x256", help="ERP size (default 512x256)")
+    pb.add_argument("--layout", default="mixed", choices=LAYOUT_CHOICES)
+    pb.add_argument("--seed", type=int, default=0)
+    pb.add_argument("--output", default="results/synth_bench.json", help="results file")
+    pb.set_defaults(func=run_bench)
+
+
+def _command_line() -> str:
+    return "omnivo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+
+
+def run_pairs(args) -> int:
+    from omnivo.synth.pairs import PairsConfig, generate_pairs
+    from omnivo.synth.render import RenderConfig
+
+    w, h = parse_size(args.size)
+    cfg = PairsConfig(count=args.count, layout=args.layout, seed=args.seed, pairs_per_scene=args.pairs_per_scene,
+                      render=RenderConfig(width=w, height=h))
+    res = generate_pairs(args.out, cfg, workers=args.workers, overwrite=args.overwrite)
+    kinds = ", ".join(f"{k} {n}" for k, n in res.kinds.items())
+    print(f"{res.count} pairs in {res.root} ({kinds}); {res.seconds:.1f} s, {res.pairs_per_second:.2f} pairs/s")
+    return 0
+
+
+def run_sequence(args) -> int:
+    from omnivo.synth.render import RenderConfig
+    from omnivo.synth.sequence import SequenceConfig, generate_sequence
+    from omnivo.synth.trajectory import TrajectoryConfig
+
+    w, h = parse_size(args.size)
+    if args.fps <= 0:
+        raise InputError(f"--fps must be > 0, got {args.fps}")
+    traj = dataclasses.replace(TrajectoryConfig(), speed=args.speed, fps=args.fps)
+    cfg = SequenceConfig(frames=args.frames, layout=args.layout, seed=args.seed, baseline=args.baseline,
+                         depth=not args.no_depth, extras=not args.no_extras, jpeg_quality=args.jpeg_quality,
+                         render=RenderConfig(width=w, height=h), trajectory=traj)
+    res = generate_sequence(args.out, cfg, workers=args.workers, overwrite=args.overwrite, command=_command_line())
+    print(f"{res.frames} frames ({res.scene_kind}) in {res.root}; mean speed {res.mean_speed:.2f} m/s; "
+          f"{res.seconds:.1f} s")
+    return 0
+
+
+def run_bench(args) -> int:
+    from omnivo.synth.bench import run_benchmark
+
+    w, h = parse_size(args.size)
+    if args.count < 1:
+        raise InputError(f"--count must be ≥ 1, got {args.count}")
+    res = run_benchmark(count=args.count, workers=args.workers, width=w, height=h, layout=args.layout,
+                        seed=args.seed, results=args.output)
+    load = " ".join(f"{x:.2f}" for x in res.load_average_before)
+    print(f"{res.pairs_per_second:.2f} pairs/s at {w}x{h} ({res.pairs} pairs, {res.workers} workers, "
+          f"{res.cpu_count} CPUs, load average before {load}); written to {args.output}")
+    return 0

@@ -1,0 +1,138 @@
+"""Generate a folder of training pairs (``omnivo synth pairs``; layout in ``omnivo.io.pairs``).
+
+Pairs are grouped by scene: pair i belongs to scene ``i // pairs_per_scene``.  A scene is drawn
+from ``SeedSequence([seed, SCENE_STREAM, scene, attempt])`` and pair i's rig and cameras from
+``SeedSequence([seed, PAIR_STREAM, i, attempt])``; when a rig cannot be placed the scene is
+redrawn with the next attempt.  So every file depends only on (seed, index, settings), never on
+the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.pairs import pair_name, prepare_pairs_folder, write_pair, write_pairs_index
+from .render import RenderConfig, render_rig
+from .rig import RigConfig, sample_rig
+from .scenes import LAYOUTS, make_scene
+from .workers import run_ordered
+
+SCENE_STREAM = 1
+PAIR_STREAM = 2
+MAX_SCENE_ATTEMPTS = 20
+
+
+@dataclass(frozen=True)
+class PairsConfig:
+    """Settings of ``generate_pairs``."""
+
+    count: int
+    layout: str = "mixed"
+    seed: int = 0
+    pairs_per_scene: int = 4
+    """Rigs placed in each random scene (scene building is amortised over them)."""
+    render: RenderConfig = field(default_factory=RenderConfig)
+    rig: RigConfig = field(default_factory=RigConfig)
+
+
+@dataclass(frozen=True)
+class PairsResult:
+    """What ``generate_pairs`` made: folder, pair count, wall time and pairs per second, scene kinds."""
+
+    root: Path
+    count: int
+    seconds: float
+    pairs_per_second: float
+    kinds: dict[str, int]
+
+
+def check_config(cfg: PairsConfig, workers: int) -> None:
+    """InputError for settings that cannot work (named)."""
+    if cfg.count < 1:
+        raise InputError(f"--count must be ≥ 1, got {cfg.count}")
+    if cfg.layout not in LAYOUTS:
+        raise InputError(f"--layout {cfg.layout!r} is not one of {', '.join(LAYOUTS)}")
+    if workers < 1:
+        raise InputError(f"--workers must be ≥ 1, got {workers}")
+    if cfg.pairs_per_scene < 1:
+        raise InputError(f"pairs_per_scene must be ≥ 1, got {cfg.pairs_per_scene}")
+    check_size(cfg.render.width, cfg.render.height, cfg.render.fov_deg)
+
+
+MIN_HEIGHT = 8
+
+
+def check_size(width: int, height: int, fov_deg=None) -> None:
+    if height < MIN_HEIGHT or width < MIN_HEIGHT:
+        raise InputError(f"--size {width}x{height}: width and height must be ≥ {MIN_HEIGHT}")
+    if fov_deg is None and width != 2 * height:
+        raise InputError(f"--size {width}x{height}: a full-sphere ERP must be twice as wide as high")
+
+
+def _rng(*key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
+
+
+def render_scene_pairs(cfg: PairsConfig, scene_index: int) -> list[tuple[int, object]]:
+    """Render the pairs of one scene → [(pair index, PairSample)] (tries new scenes if rigs fail)."""
+    first = scene_index * cfg.pairs_per_scene
+    indices = range(first, min(first + cfg.pairs_per_scene, cfg.count))
+    for attempt in range(MAX_SCENE_ATTEMPTS):
+        scene = make_scene(cfg.layout, _rng(cfg.seed, SCENE_STREAM, scene_index, attempt))
+        out = []
+        for i in indices:
+            rng = _rng(cfg.seed, PAIR_STREAM, i, attempt)
+            rig = sample_rig(scene, rng, cfg.rig)
+            if rig is None:
+                break
+            meta = {"index": i, "name": pair_name(i), "seed": cfg.seed, "layout": cfg.layout,
+                    "scene_kind": scene.kind, "scene_index": scene_index, "scene_attempt": attempt,
+                    "sky": scene.sky.style, "baseline": rig.baseline,
+                    "T_world_cam": np.round(rig.T_world_cam, 12).tolist(),
+                    "width": cfg.render.width, "height": cfg.render.height, "fov_deg": cfg.render.fov_deg}
+            out.append((i, render_rig(scene, rig, cfg.render, rng, meta)))
+        else:
+            return out
+    raise RuntimeError(f"scene {scene_index}: no collision-free rig after {MAX_SCENE_ATTEMPTS} scenes")
+
+
+@dataclass(frozen=True)
+class _Task:
+    cfg: PairsConfig
+    root: str
+    scene_index: int
+
+
+def _write_scene(task: _Task) -> list[tuple[int, str, float, float]]:
+    out = []
+    for i, sample in render_scene_pairs(task.cfg, task.scene_index):
+        write_pair(task.root, i, sample)
+        out.append((i, sample.meta["scene_kind"], float(sample.valid.mean()), float(sample.visible.mean())))
+    return out
+
+
+def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwrite: bool = False) -> PairsResult:
+    """Render ``cfg.count`` pairs into ``root`` with ``workers`` processes → ``PairsResult``."""
+    check_config(cfg, workers)
+    root = prepare_pairs_folder(root, overwrite)
+    if workers > 1:
+        cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1))
+    n_scenes = -(-cfg.count // cfg.pairs_per_scene)
+    tasks = [_Task(cfg, str(root), s) for s in range(n_scenes)]
+    t0 = time.perf_counter()
+    kinds: Counter = Counter()
+    for rows in run_ordered(_write_scene, tasks, workers, "synth pairs", total=cfg.count, weight=len):
+        kinds.update(kind for _, kind, _, _ in rows)
+    seconds = time.perf_counter() - t0
+    settings = dataclasses.asdict(dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=0)))
+    write_pairs_index(root, cfg.count, cfg.render.width, cfg.render.height, cfg.render.fov_deg,
+                      {"tool": "omnivo synth pairs", "settings": settings})
+    return PairsResult(root=root, count=cfg.count, seconds=seconds, pairs_per_second=cfg.count / seconds,
+                       kinds=dict(sorted(kinds.items())))

@@ -1,0 +1,245 @@
+"""Generate a VO sequence (``omnivo synth sequence``): a trajectory through one scene.
+
+Written with ``omnivo.io.sequence.SequenceWriter``: calib.yaml (baseline, fps), top/ bottom/,
+timestamps.txt, groundtruth.tum (T_world_cam of the bottom camera in the scene's world frame:
+y down, floor at y = 0), depth/ (optional), the extras gt_disparity/ (float32 px) and normals/
+(float16, bottom camera frame) (optional), scene.ply (the scene mesh with vertex colours, same
+world frame) and meta.json (all settings, so a frame can be regenerated: ``render_frame``).
+
+The scene is drawn from ``SeedSequence([seed, SCENE_STREAM, attempt])`` and the trajectory from
+``[seed, TRAJECTORY_STREAM, attempt]`` (the next attempt when the wanderer gets stuck); camera
+models (gain, white balance, blur) are fixed per sequence, sensor noise is drawn per frame from
+``[seed, FRAME_STREAM, i]``; the exposure is locked from a preview of the first frames.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import InputError
+from ..io.calib import Calib
+from ..io.sequence import SequenceWriter
+from .pairs import check_size
+from .render import (Camera, RenderConfig, camera_image, draw_camera, exposure, pair_ground_truth, render_view,
+                     render_views)
+from .rig import Rig
+from .scenes import LAYOUTS, Scene, make_scene
+from .trajectory import Trajectory, TrajectoryConfig, plan_trajectory
+from .workers import run_ordered
+
+SCENE_STREAM = 11
+TRAJECTORY_STREAM = 12
+CAMERA_STREAM = 13
+FRAME_STREAM = 14
+MAX_ATTEMPTS = 30
+PREVIEW_FRAMES = 5
+"""Frames rendered at low resolution to lock the exposure."""
+PREVIEW_HEIGHT = 64
+FRAMES_PER_TASK = 4
+"""Frames a worker renders per task (the plan is built once per worker process)."""
+META_FILE = "meta.json"
+SCENE_FILE = "scene.ply"
+VERTEX_COLOR_FOOTPRINT = 0.05
+"""Texture filter width (m) for the scene mesh's vertex colours."""
+
+
+@dataclass(frozen=True)
+class SequenceConfig:
+    """Settings of ``generate_sequence``."""
+
+    frames: int = 40
+    layout: str = "indoor"
+    seed: int = 0
+    baseline: float = 0.2
+    depth: bool = True
+    """Write depth/ (float32 radial depth per frame)."""
+    extras: bool = True
+    """Write gt_disparity/ and normals/ per frame."""
+    jpeg_quality: int | None = None
+    """Store images as JPEG of this quality (1–100) instead of PNG."""
+    render: RenderConfig = field(default_factory=RenderConfig)
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass(frozen=True)
+class SequenceResult:
+    root: Path
+    frames: int
+    seconds: float
+    scene_kind: str
+    mean_speed: float
+    attempt: int
+
+
+def check_sequence_config(cfg: SequenceConfig, workers: int = 1) -> None:
+    """InputError naming the bad setting."""
+    if cfg.frames < 1:
+        raise InputError(f"--frames must be ≥ 1, got {cfg.frames}")
+    if cfg.layout not in LAYOUTS:
+        raise InputError(f"--layout {cfg.layout!r} is not one of {', '.join(LAYOUTS)}")
+    if not 0 < cfg.baseline <= 2.0:
+        raise InputError(f"--baseline must be in (0, 2] m, got {cfg.baseline}")
+    t = cfg.trajectory
+    if not t.min_speed <= t.speed <= t.max_speed:
+        raise InputError(f"--speed must be in [{t.min_speed}, {t.max_speed}] m/s, got {t.speed}")
+    if cfg.jpeg_quality is not None and not 1 <= cfg.jpeg_quality <= 100:
+        raise InputError(f"--jpeg-quality must be in 1..100, got {cfg.jpeg_quality}")
+    if workers < 1:
+        raise InputError(f"--workers must be ≥ 1, got {workers}")
+    check_size(cfg.render.width, cfg.render.height, cfg.render.fov_deg)
+
+
+def _rng(*key: int) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
+
+
+@dataclass
+class Plan:
+    """A sequence's scene, trajectory, cameras and locked exposure."""
+
+    scene: Scene
+    trajectory: Trajectory
+    cameras: tuple[Camera, Camera]
+    """(bottom, top) camera models."""
+    scale: float
+    attempt: int
+
+
+def plan_sequence(cfg: SequenceConfig) -> Plan:
+    """Scene + trajectory (+ cameras and exposure) for ``cfg``; deterministic."""
+    for attempt in range(MAX_ATTEMPTS):
+        scene = make_scene(cfg.layout, _rng(cfg.seed, SCENE_STREAM, attempt))
+        traj = plan_trajectory(scene, _rng(cfg.seed, TRAJECTORY_STREAM, attempt), cfg.frames, cfg.baseline,
+                               cfg.trajectory)
+        if traj is not None:
+            break
+    else:
+        raise RuntimeError(f"seed {cfg.seed}: no collision-free trajectory in {MAX_ATTEMPTS} scenes")
+    crng = _rng(cfg.seed, CAMERA_STREAM)
+    cams = (draw_camera(crng, cfg.render.effects), draw_camera(crng, cfg.render.effects))
+    preview = dataclasses.replace(cfg.render, height=PREVIEW_HEIGHT, width=2 * PREVIEW_HEIGHT, fov_deg=cfg.render.fov_deg)
+    rad = np.concatenate([render_view(scene, T, preview).radiance for T in traj.poses[:PREVIEW_FRAMES]])
+    return Plan(scene=scene, trajectory=traj, cameras=cams, scale=exposure(rad, cfg.render), attempt=attempt)
+
+
+def render_frame(cfg: SequenceConfig, plan: Plan, i: int) -> dict:
+    """Frame i: top/bottom uint8 RGB and the bottom camera's ground truth (see ``pair_ground_truth``)."""
+    rig = Rig(plan.trajectory.poses[i], cfg.baseline)
+    bottom, top = render_views(plan.scene, rig, cfg.render)
+    rng = _rng(cfg.seed, FRAME_STREAM, i)
+    out = {"bottom": camera_image(bottom.radiance, plan.scale, plan.cameras[0], rng),
+           "top": camera_image(top.radiance, plan.scale, plan.cameras[1], rng)}
+    if cfg.depth or cfg.extras:
+        out.update(pair_ground_truth(plan.scene, rig, bottom, cfg.render))
+    return out
+
+
+@dataclass(frozen=True)
+class _Task:
+    cfg: SequenceConfig
+    indices: tuple[int, ...]
+
+
+_PLAN_CACHE: dict = {}
+
+
+def _render_chunk(task: _Task) -> list[dict]:
+    """Worker: (re)build the plan once per process, render the task's frames."""
+    key = repr(task.cfg)
+    if key not in _PLAN_CACHE:
+        _PLAN_CACHE.clear()
+        _PLAN_CACHE[key] = plan_sequence(task.cfg)
+    return [render_frame(task.cfg, _PLAN_CACHE[key], i) for i in task.indices]
+
+
+def write_scene_mesh(path: Path, scene: Scene) -> None:
+    """Binary PLY of the scene mesh with per-vertex albedo colours (display space)."""
+    import open3d as o3d
+
+    from .materials import SRGB_GAMMA, albedo
+
+    v, t = scene.mesh.vertices, scene.mesh.triangles
+    vert_mat = np.zeros(v.shape[0], dtype=np.int32)
+    vert_mat[t.reshape(-1)] = np.repeat(scene.tri_material, 3)
+    col = albedo(scene.materials, vert_mat, v.astype(np.float32), np.full(v.shape[0], VERTEX_COLOR_FOOTPRINT,
+                                                                          np.float32))
+    mesh = o3d.geometry.TriangleMesh(o3d.utility.Vector3dVector(v), o3d.utility.Vector3iVector(t.astype(np.int32)))
+    mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(col, 0, 1).astype(np.float64) ** (1 / SRGB_GAMMA))
+    o3d.io.write_triangle_mesh(str(path), mesh, write_ascii=False, compressed=False, print_progress=False)
+
+
+def _to_jpeg(root: Path, quality: int) -> None:
+    """Re-encode top/ and bottom/ PNGs as JPEG (SequenceWriter writes PNG)."""
+    import cv2
+
+    for sub in ("top", "bottom"):
+        for png in sorted((root / sub).glob("*.png")):
+            img = cv2.imread(str(png), cv2.IMREAD_COLOR)
+            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+            if not ok:
+                raise InputError(f"{png}: JPEG encoding failed")
+            png.with_suffix(".jpg").write_bytes(buf.tobytes())
+            png.unlink()
+
+
+def settings_dict(cfg: SequenceConfig) -> dict:
+    return dataclasses.asdict(dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=0)))
+
+
+def config_from_settings(settings: dict) -> SequenceConfig:
+    """Inverse of ``settings_dict`` (meta.json's ``settings``)."""
+    from .render import CameraEffects
+
+    s = dict(settings)
+    r = dict(s.pop("render"))
+    r["effects"] = CameraEffects(**{k: tuple(v) if isinstance(v, list) else v for k, v in r["effects"].items()})
+    if r.get("fov_deg") is not None:
+        r["fov_deg"] = tuple(r["fov_deg"])
+    traj = TrajectoryConfig(**s.pop("trajectory"))
+    return SequenceConfig(render=RenderConfig(**r), trajectory=traj, **s)
+
+
+def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, overwrite: bool = False,
+                      command: str | None = None) -> SequenceResult:
+    """Render the sequence of ``cfg`` into ``root`` → ``SequenceResult``."""
+    check_sequence_config(cfg, workers)
+    root = Path(root)
+    t0 = time.perf_counter()
+    plan = plan_sequence(cfg)
+    render_cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1)) if workers > 1 else cfg
+    tasks = [_Task(render_cfg, tuple(range(k, min(k + FRAMES_PER_TASK, cfg.frames))))
+             for k in range(0, cfg.frames, FRAMES_PER_TASK)]
+    if workers <= 1:
+        _PLAN_CACHE.clear()
+        _PLAN_CACHE[repr(render_cfg)] = plan
+    calib = Calib(baseline=cfg.baseline, fov_deg=cfg.render.fov_deg, fps=cfg.trajectory.fps,
+                  name=f"omnivo-synth-{plan.scene.kind}-seed{cfg.seed}",
+                  notes=command or "made by omnivo synth sequence")
+    traj = plan.trajectory
+    with SequenceWriter(root, calib, overwrite=overwrite) as writer:
+        i = 0
+        for frames in run_ordered(_render_chunk, tasks, workers, "synth sequence", total=cfg.frames, weight=len):
+            for f in frames:
+                extras = {"gt_disparity": f["disparity"], "normals": f["normals"].astype(np.float16)} \
+                    if cfg.extras else None
+                writer.add(f["top"], f["bottom"], timestamp=float(traj.timestamps[i]), pose=traj.poses[i],
+                           depth=f["depth"] if cfg.depth else None, extras=extras)
+                i += 1
+    _PLAN_CACHE.clear()
+    if cfg.jpeg_quality is not None:
+        _to_jpeg(root, cfg.jpeg_quality)
+    write_scene_mesh(root / SCENE_FILE, plan.scene)
+    speed = float(traj.speeds.mean()) if traj.speeds.size else 0.0
+    meta = {"tool": "omnivo synth sequence", "command": command, "settings": settings_dict(cfg),
+            "scene_kind": plan.scene.kind, "sky": plan.scene.sky.style, "attempt": plan.attempt,
+            "mean_speed": speed, "max_speed": float(traj.speeds.max()) if traj.speeds.size else 0.0,
+            "world_frame": "x right, y down, z forward; floor/ground at y = 0"}
+    (root / META_FILE).write_text(json.dumps(meta, indent=1, sort_keys=True) + "\n", encoding="utf-8")
+    return SequenceResult(root=root, frames=cfg.frames, seconds=time.perf_counter() - t0, scene_kind=plan.scene.kind,
+                          mean_speed=speed, attempt=plan.attempt)

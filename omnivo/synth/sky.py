@@ -1,0 +1,136 @@
+"""Sky and background styles: radiance of rays that hit nothing, a function of direction only.
+
+World frame: y points DOWN (like the camera frame), so elevation = asin(−d_y).  Because the sky
+depends on the direction only, both cameras of a rig see it at zero disparity (infinite depth).
+Radiance is linear RGB; lit surfaces have radiance ≈ albedo × irradiance (order 0.1–1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import noise
+from .materials import ANY, DARK, PASTEL, _hsv_color
+from .vec import dot3
+
+SKY_STYLES = ("clear", "sunset", "overcast", "cloudy", "night", "studio", "solid", "bands",
+              "lonlat_checker", "nebula", "dusk", "hazy")
+"""The sky/background styles (12)."""
+REALISTIC_STYLES = ("clear", "sunset", "overcast", "cloudy", "dusk", "hazy")
+"""Styles that look like a real outdoor sky."""
+SUN_ANGULAR_RADIUS = 0.03
+"""Sun disc radius (rad)."""
+STAR_FREQ = 120.0
+"""Star lattice frequency on the unit sphere (cells per radian, roughly)."""
+CLOUD_HEIGHT = 0.15
+"""Clouds are noise on a plane above the camera, seen at d / (elevation + CLOUD_HEIGHT)."""
+
+
+@dataclass(frozen=True)
+class Sky:
+    """A sky instance: style, linear colours, sun direction (world, unit, pointing to the sun)."""
+
+    style: str
+    zenith: np.ndarray
+    horizon: np.ndarray
+    ground: np.ndarray
+    accent: np.ndarray
+    sun_dir: np.ndarray
+    brightness: float
+    freq: float
+
+
+def _lin(rgb: np.ndarray) -> np.ndarray:
+    return (np.asarray(rgb, dtype=np.float64) ** 2.2).astype(np.float32)
+
+
+_STYLE_COLORS = {
+    "clear": (((0.56, 0.62), (0.55, 0.8), (0.55, 0.8)), ((0.55, 0.6), (0.1, 0.3), (0.8, 0.95))),
+    "sunset": (((0.62, 0.75), (0.4, 0.7), (0.3, 0.55)), ((0.02, 0.1), (0.5, 0.8), (0.85, 1.0))),
+    "overcast": (((0.0, 1.0), (0.0, 0.06), (0.6, 0.8)), ((0.0, 1.0), (0.0, 0.05), (0.75, 0.9))),
+    "cloudy": (((0.56, 0.62), (0.5, 0.75), (0.5, 0.75)), ((0.55, 0.6), (0.1, 0.25), (0.8, 0.95))),
+    "night": (((0.6, 0.7), (0.5, 0.8), (0.03, 0.1)), ((0.6, 0.7), (0.3, 0.6), (0.1, 0.2))),
+    "studio": (((0.0, 1.0), (0.0, 0.1), (0.7, 0.9)), ((0.0, 1.0), (0.0, 0.1), (0.5, 0.7))),
+    "solid": (ANY, ANY),
+    "bands": (ANY, ANY),
+    "lonlat_checker": (ANY, PASTEL),
+    "nebula": (ANY, ANY),
+    "dusk": (ANY, PASTEL),
+    "hazy": (((0.5, 0.65), (0.05, 0.2), (0.7, 0.85)), ((0.1, 0.15), (0.05, 0.15), (0.8, 0.95))),
+}
+
+
+def make_sky(rng: np.random.Generator, style: str | None = None, realistic: bool = False) -> Sky:
+    """Draw a sky; a random style (from the realistic ones if ``realistic``) unless ``style`` is given."""
+    styles = REALISTIC_STYLES if realistic else SKY_STYLES
+    style = style or styles[rng.integers(len(styles))]
+    zen_spec, hor_spec = _STYLE_COLORS[style]
+    elev = rng.uniform(0.02, 0.12) if style in ("sunset", "dusk") else rng.uniform(0.3, 1.3)
+    az = rng.uniform(-np.pi, np.pi)
+    sun = np.array([np.cos(elev) * np.sin(az), -np.sin(elev), np.cos(elev) * np.cos(az)], dtype=np.float32)
+    return Sky(style=style, zenith=_lin(_hsv_color(rng, zen_spec)), horizon=_lin(_hsv_color(rng, hor_spec)),
+               ground=_lin(_hsv_color(rng, ((0.05, 0.15), (0.1, 0.4), (0.15, 0.35)))),
+               accent=_lin(_hsv_color(rng, DARK if style == "night" else ANY)), sun_dir=sun,
+               brightness=float(rng.uniform(0.8, 1.4)), freq=float(rng.uniform(2.0, 6.0)))
+
+
+def _gradient(sky: Sky, elevation: np.ndarray) -> np.ndarray:
+    """Zenith–horizon gradient above the horizon, ground colour below (soft transition)."""
+    up = np.clip(elevation / (np.pi / 2), 0.0, 1.0)[:, None] ** 0.6
+    above = sky.horizon * (1 - up) + sky.zenith * up
+    below_w = np.clip(-elevation / 0.05, 0.0, 1.0)[:, None]
+    return above * (1 - below_w) + sky.ground * below_w
+
+
+def _sun(sky: Sky, dirs: np.ndarray) -> np.ndarray:
+    cosang = dot3(dirs, sky.sun_dir)
+    ang = np.arccos(np.clip(cosang, -1.0, 1.0))
+    disc = np.clip((SUN_ANGULAR_RADIUS * 1.2 - ang) / (SUN_ANGULAR_RADIUS * 0.4), 0.0, 1.0) * 8.0
+    glow = 0.5 * np.exp(-ang / 0.25)
+    return (disc + glow)[:, None] * np.array([1.0, 0.95, 0.85], dtype=np.float32)
+
+
+def _clouds(sky: Sky, dirs: np.ndarray, elevation: np.ndarray, pixel_angle: float) -> np.ndarray:
+    denom = np.maximum(elevation, 0.0) + CLOUD_HEIGHT
+    p = dirs[:, [0, 2]] / denom[:, None] * sky.freq * 0.3
+    p3 = np.concatenate([p, np.zeros_like(p[:, :1])], axis=-1)
+    fw = pixel_angle * sky.freq * 0.3 / denom ** 2
+    c = np.clip((noise.fbm(p3, fw) - 0.1) * 0.9, 0.0, 1.0)
+    return c * np.clip(elevation / 0.05, 0.0, 1.0)
+
+
+def radiance(sky: Sky, dirs: np.ndarray, pixel_angle: float) -> np.ndarray:
+    """Sky radiance (N, 3) float32 for world directions (N, 3) (unit); ``pixel_angle`` in rad."""
+    d = np.asarray(dirs, dtype=np.float32)
+    elevation = np.arcsin(np.clip(-d[:, 1], -1.0, 1.0))
+    s = sky.style
+    if s in ("clear", "sunset", "dusk", "hazy"):
+        out = _gradient(sky, elevation) + (_sun(sky, d) * (elevation > 0)[:, None] if s != "hazy" else 0.0)
+    elif s == "cloudy":
+        c = _clouds(sky, d, elevation, pixel_angle)[:, None]
+        out = _gradient(sky, elevation) * (1 - c) + c * np.float32(0.9) + _sun(sky, d) * (1 - c) * 0.5
+    elif s == "overcast":
+        out = _gradient(sky, elevation) * (1 + 0.15 * noise.smooth(d * sky.freq))[:, None]
+    elif s == "night":
+        cells = np.floor(d * STAR_FREQ).astype(np.int64)
+        star = (noise.cell_hash(cells, 7) > 0.985) * (pixel_angle * STAR_FREQ < 1.5)
+        out = _gradient(sky, elevation) + star[:, None] * np.float32(0.8) * (elevation > 0)[:, None]
+    elif s == "studio":
+        out = sky.zenith * (1 - 0.4 * (1 - np.abs(d[:, 1:2])))
+    elif s == "solid":
+        out = np.broadcast_to(sky.zenith, d.shape) * (1 + 0.05 * noise.smooth(d * sky.freq))[:, None]
+    elif s == "bands":
+        t = 0.5 + 0.5 * np.sin(elevation * sky.freq * 2 + noise.smooth(d * 2.0))
+        out = sky.zenith * t[:, None] + sky.horizon * (1 - t[:, None])
+    elif s == "lonlat_checker":
+        lon = np.arctan2(d[:, 0], d[:, 2])
+        cells = np.floor(lon * sky.freq / np.pi * 2) + np.floor(elevation * sky.freq / np.pi * 2)
+        t = (cells.astype(np.int64) & 1)[:, None]
+        out = sky.zenith * t + sky.horizon * (1 - t)
+    else:  # nebula
+        n = noise.fbm(d * sky.freq, np.full(d.shape[0], pixel_angle * sky.freq, np.float32))
+        t = np.clip(0.5 + 0.4 * n, 0.0, 1.0)[:, None]
+        out = sky.zenith * t + sky.horizon * (1 - t) + sky.accent * np.clip(n - 1.0, 0.0, 1.0)[:, None]
+    return (np.asarray(out, dtype=np.float32) * np.float32(sky.brightness)).astype(np.float32)

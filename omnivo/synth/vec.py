@@ -1,0 +1,18 @@
+"""Small-vector helpers for (N, 3) arrays: 3 × 3 products without BLAS (faster and thread-free
+for millions of tiny products)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def apply3(v: np.ndarray, M: np.ndarray) -> np.ndarray:
+    """v (N, 3), M (3, 3) → (M · vᵀ)ᵀ (N, 3), i.e. ``v @ M.T``, in v's float precision."""
+    M = np.asarray(M, dtype=v.dtype if np.issubdtype(v.dtype, np.floating) else np.float64)
+    return v[:, 0:1] * M[:, 0] + v[:, 1:2] * M[:, 1] + v[:, 2:3] * M[:, 2]
+
+
+def dot3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise dot products of (N, 3) arrays (b may be a (3,) vector) → (N,)."""
+    b = np.broadcast_to(b, a.shape)
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
