@@ -27,6 +27,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy.ndimage import uniform_filter
 
 BAD_PIXEL_THRESHOLDS_PX = (1.0, 2.0)
 """BP-1 and BP-2 thresholds: error ≥ this many px."""
@@ -54,8 +55,6 @@ GREY_WEIGHTS = (0.299, 0.587, 0.114)
 def low_texture_mask(bottom_rgb: np.ndarray, window: int = LOW_TEXTURE_WINDOW,
                      threshold: float = LOW_TEXTURE_STD) -> np.ndarray:
     """Low-texture pixels of the bottom image (H, W, 3) uint8 → (H, W) bool (see module constants)."""
-    from scipy.ndimage import uniform_filter
-
     grey = np.asarray(bottom_rgb, np.float64) @ np.asarray(GREY_WEIGHTS)
     mean = uniform_filter(grey, window, mode="reflect")
     var = uniform_filter(grey * grey, window, mode="reflect") - mean * mean
@@ -80,14 +79,14 @@ def sparsification_curves(errors, uncertainty, steps: int = SPARSIFICATION_STEPS
     """Normalised sparsification curve of an uncertainty and the oracle's, each (steps,).
 
     errors, uncertainty: (M,) for the estimated pixels of one image. Entry k is the MAE of the
-    pixels left after removing the ceil(k/steps · M) largest uncertainties (resp. errors), divided by
-    the MAE of all M. Raises ValueError for M = 0; all-zero errors give curves of zeros.
+    pixels left after removing the ceil(k/steps · M) largest uncertainties (resp. errors; at least one
+    pixel is kept), divided by the MAE of all M. Raises ValueError for M = 0; all-zero errors give curves of zeros.
     """
     errors = np.asarray(errors, np.float64)
     m = errors.size
     if m == 0:
         raise ValueError("sparsification needs at least one pixel")
-    keep = m - np.ceil(np.arange(steps) / steps * m).astype(np.int64)  # ≥ 1 pixel left
+    keep = np.maximum(m - np.ceil(np.arange(steps) / steps * m).astype(np.int64), 1)
 
     def curve(order):
         csum = np.concatenate([[0.0], np.cumsum(errors[order])])  # ascending key → first kept
