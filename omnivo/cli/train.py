@@ -30,7 +30,7 @@ def dotted_overrides(settings: dict[str, Any]) -> dict[str, Any]:
 
 
 def train_from_file(stage: str, config: str, out: str, *, resume: bool = False,
-                    settings: dict[str, Any] | None = None, progress: bool = True):
+                    settings: dict[str, Any] | None = None, stop_at: int | None = None, progress: bool = True):
     """Read the run config (with ``--set`` overrides), check its stage, train → TrainResult."""
     from omnivo.train.config import load_run_config
     from omnivo.train.trainer import train
@@ -39,7 +39,7 @@ def train_from_file(stage: str, config: str, out: str, *, resume: bool = False,
     cfg = load_run_config(config, overrides)
     if cfg.stage != stage:
         raise ConfigError(f"{config}: stage is '{cfg.stage}' but --stage {stage} was given")
-    return train(cfg, out, resume=resume, progress=progress, where=config)
+    return train(cfg, out, resume=resume, progress=progress, stop_at=stop_at, where=config)
 
 
 def register(subparsers) -> None:
@@ -49,6 +49,8 @@ def register(subparsers) -> None:
     p.add_argument("--config", required=True, help="run config YAML (stage, model, data, optim, train)")
     p.add_argument("--out", required=True, help="run folder (checkpoints, logs, model card)")
     p.add_argument("--resume", action="store_true", help="continue from OUT/last.pt")
+    p.add_argument("--stop-at", type=int, metavar="STEP",
+                   help="stop at this global step with a resumable checkpoint (train in slices)")
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config value, e.g. --set train.steps=50 (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -59,7 +61,10 @@ def run(args) -> int:
     from omnivo.cli.stereo import parse_settings
 
     result = train_from_file(args.stage, args.config, args.out, resume=args.resume,
-                             settings=parse_settings(args.set), progress=not args.quiet)
+                             settings=parse_settings(args.set), stop_at=args.stop_at, progress=not args.quiet)
+    if not result.finished:
+        print(f"stopped at step {result.steps} ({result.wall_s / 60:.1f} min so far); continue with --resume")
+        return 0
     if result.weights is None:  # a non-main torchrun process
         return 0
     figures = ", ".join(f"{k} {v:.4g}" for k, v in result.metrics.items() if isinstance(v, float))

@@ -105,7 +105,8 @@ def _find_roots(path: Path) -> list[tuple[Path, str]]:
 
 
 def find_items(paths: Sequence[str | Path]) -> list[ImageItem]:
-    """All bottom images with normals under ``paths`` (pairs/sequence folders, recursively).
+    """All bottom images with normals under ``paths`` (pairs/sequence folders, recursively; each
+    folder once).
 
     Raises SequenceError for a missing path or one without any usable folder.
     """
@@ -113,6 +114,7 @@ def find_items(paths: Sequence[str | Path]) -> list[ImageItem]:
     from omnivo.io.sequence import open_sequence
 
     items: list[ImageItem] = []
+    seen: set[Path] = set()
     for p in map(Path, paths):
         if not p.is_dir():
             raise SequenceError(f"{p}: data folder not found")
@@ -120,6 +122,9 @@ def find_items(paths: Sequence[str | Path]) -> list[ImageItem]:
         if not roots:
             raise SequenceError(f"{p}: holds no pairs folder (pairs.json) or sequence (calib.yaml)")
         for root, kind in roots:
+            if root.resolve() in seen:  # listed twice, or reached again through a link
+                continue
+            seen.add(root.resolve())
             names = open_pairs(root).names if kind == "pairs" else open_sequence(root).names
             if kind == "sequence" and not (root / NORMALS_DIR).is_dir() and not (root / "depth").is_dir():
                 raise SequenceError(f"{root}: sequence has neither normals/ nor depth/ (no ground truth)")

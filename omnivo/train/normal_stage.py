@@ -7,7 +7,8 @@ Loss: the squared angular error of the heading-aligned normals over valid pixels
 
 from __future__ import annotations
 
-from typing import Any, Iterable, Mapping
+import time
+from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import torch
@@ -24,17 +25,41 @@ from .normal_data import NormalEvalDataset, NormalTrainDataset, data_config, fin
 
 def evaluate_normals(model: NormalEstimator, batches: Iterable[dict[str, torch.Tensor]],
                      device: torch.device) -> dict[str, float]:
-    """Pooled normal metrics of ``model`` over batches of :class:`NormalEvalDataset` samples.
+    """Pooled normal metrics of ``model`` over batches of :class:`NormalEvalDataset` samples,
+    plus ``seconds_per_image`` (network time only).
 
     Angles between heading-aligned normals equal those between camera-frame normals.
     """
     acc = NormalMetricsAccumulator()
+    seconds, images = 0.0, 0
     for batch in batches:
+        start = time.perf_counter()
         out = model(batch["image"].to(device), batch["lonlat"].to(device))
         pred = out.normals_ha.float().permute(0, 2, 3, 1).cpu().numpy()
+        seconds += time.perf_counter() - start
+        images += pred.shape[0]
         gt = batch["normals_ha"].permute(0, 2, 3, 1).numpy()
         acc.add(pred, gt, batch["valid"].numpy())
-    return acc.result().to_dict()
+    return {**acc.result().to_dict(), "seconds_per_image": seconds / max(images, 1)}
+
+
+@torch.no_grad()
+def evaluate_folders(model: NormalEstimator, paths: Sequence[str], eval_size: tuple[int, int],
+                     crop_deg: tuple[float, float] | None = None, batch_size: int = 1,
+                     progress: bool = False) -> dict[str, float]:
+    """Metrics of ``model`` (eval mode, on its device) on the GT folders ``paths`` (pairs/sequences).
+
+    Images are resized to ``eval_size`` (scaled by their FoV), optionally centre-cropped to
+    ``crop_deg`` = (lon span, lat span) degrees; the crop keeps its true (lon, lat).
+    """
+    from torch.utils.data import DataLoader
+    from tqdm import tqdm
+
+    dataset = NormalEvalDataset(find_items(paths), eval_size, crop_deg)
+    loader = tqdm(DataLoader(dataset, batch_size=batch_size), desc="eval normals", unit="batch",
+                  disable=not progress)
+    device = next(model.parameters()).device
+    return {**evaluate_normals(model.eval(), loader, device), "images": len(dataset)}
 
 
 class NormalStage:

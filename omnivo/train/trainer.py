@@ -49,6 +49,10 @@ class TrainResult:
     metrics: dict[str, float] = field(default_factory=dict)
     weights: Path | None = None
     card: Path | None = None
+    model: torch.nn.Module | None = None
+    """The trained model (unwrapped, on the training device)."""
+    finished: bool = True
+    """False when the run stopped at ``stop_at`` before the end (resume it to finish)."""
 
 
 def seed_everything(seed: int) -> None:
@@ -186,7 +190,7 @@ class _Run:
         return row
 
     # -- the loop -------------------------------------------------------------------------------
-    def fit(self, progress_bar: bool) -> float:
+    def fit(self, progress_bar: bool, stop_at: int | None = None) -> float:
         from tqdm import tqdm
 
         t = self.cfg.train
@@ -204,12 +208,12 @@ class _Run:
         window_start = self.state.elapsed_s
         last_loss = math.nan
         self.model.train()
-        while self.state.step < t.steps and self.progress() < 1.0:
+        while self.state.step < t.steps and self.progress() < 1.0 and self.state.step != stop_at:
             window.append(self.step(net, next(batches)))
             self.state.step += 1
             self.state.elapsed_s = time.monotonic() - start
             bar.update(1)
-            done = self.state.step >= t.steps or self.progress() >= 1.0
+            done = self.state.step >= t.steps or self.progress() >= 1.0 or self.state.step == stop_at
             if self.state.step % t.log_every == 0 or done:
                 row = self._log_row(window, self.state.elapsed_s - window_start)
                 last_loss, window, window_start = row["loss"], [], self.state.elapsed_s
@@ -226,7 +230,7 @@ def _finish(run: _Run, train_loss: float) -> TrainResult:
     """Final checkpoint, validation, weights file and model card."""
     run.save_last()
     metrics = run.evaluate()
-    result = TrainResult(run.out, run.state.step, run.state.elapsed_s, train_loss, metrics)
+    result = TrainResult(run.out, run.state.step, run.state.elapsed_s, train_loss, metrics, model=run.model)
     if run.ctx.is_main:
         n_params = sum(p.numel() for p in run.model.parameters())
         meta = {"steps": run.state.step, "wall_s": run.state.elapsed_s, "train_loss": train_loss,
@@ -249,9 +253,11 @@ def _finish(run: _Run, train_loss: float) -> TrainResult:
 
 
 def train(cfg: RunConfig, out_dir: str | Path, *, resume: bool = False, progress: bool = True,
-          where: str = "config") -> TrainResult:
+          stop_at: int | None = None, where: str = "config") -> TrainResult:
     """Run (or, with ``resume``, continue) the training described by ``cfg`` into ``out_dir``.
 
+    ``stop_at``: stop (with a resumable checkpoint, no validation) when the global step reaches
+    it; the schedule still spans ``train.steps``, so a run can be done in slices.
     Under ``torchrun`` every process calls this; only the main process writes files.
     Raises ConfigError for an invalid config or an impossible resume.
     """
@@ -264,7 +270,10 @@ def train(cfg: RunConfig, out_dir: str | Path, *, resume: bool = False, progress
         run = _Run(cfg, out, ctx, where)
         if resume:
             run.resume()
-        loss = run.fit(progress)
+        loss = run.fit(progress, stop_at)
+        if stop_at is not None and run.state.step == stop_at < cfg.train.steps:
+            run.save_last()
+            return TrainResult(out, run.state.step, run.state.elapsed_s, loss, model=run.model, finished=False)
         return _finish(run, loss)
     finally:
         shutdown(ctx)

@@ -1,0 +1,136 @@
+import math
+
+import numpy as np
+import pytest
+import torch
+
+from omnivo.geometry.erp import lonlat_grid, lonlat_to_ray
+from omnivo.nets.normal.cross_attention import CrossAttentionConfig, RayCrossAttention
+from omnivo.nets.normal.decoder import DecoderConfig, FPNDecoder
+from omnivo.nets.normal.head import HeadConfig, NormalHead
+from omnivo.nets.normal.ray_embedding import RayEmbedding, RayEmbeddingConfig, lonlat_map
+from omnivo.nets.normal.vit import RotaryEmbedding2D, ViT, ViTConfig, apply_rope
+
+torch.manual_seed(0)
+
+
+class TestViT:
+    def test_multiscale_feature_shapes(self):
+        vit = ViT(ViTConfig(dim=32, depth=3, heads=2, feature_blocks=(0, 2)))
+        feats = vit(torch.rand(2, 3, 32, 80))
+        assert len(feats) == 2
+        assert all(f.shape == (2, 2 * 5, 32) for f in feats)
+
+    def test_feature_blocks_must_end_with_last_block(self):
+        with pytest.raises(ValueError, match="feature_blocks"):
+            ViT(ViTConfig(dim=32, depth=3, heads=2, feature_blocks=(0, 1)))
+        with pytest.raises(ValueError, match="feature_blocks"):
+            ViT(ViTConfig(dim=32, depth=3, heads=2, feature_blocks=(2, 1, 2)))
+
+    def test_crop_translation_equivariance_of_attention_scores(self):
+        """RoPE: q·k depends on the patch offset only, so a crop sees the same scores."""
+        rope = RotaryEmbedding2D(16, 100.0)
+        q = torch.randn(16).expand(1, 1, 12, 16)
+        k = torch.randn(16).expand(1, 1, 12, 16)
+        cos, sin = rope(3, 4, torch.device("cpu"))
+        qr, kr = apply_rope(q, (cos, sin))[0, 0], apply_rope(k, (cos, sin))[0, 0]
+        # token (r, c) = index 4 r + c; offsets (1, 1): pairs (0,0)-(1,1) and (1,2)-(2,3)
+        s1 = qr[0] @ kr[5]
+        s2 = qr[6] @ kr[11]
+        assert torch.allclose(s1, s2, atol=1e-5)
+        assert not torch.allclose(qr[0] @ kr[1], qr[0] @ kr[4], atol=1e-3)
+
+    def test_rope_is_a_rotation(self):
+        rope = RotaryEmbedding2D(8, 10.0)
+        x = torch.randn(1, 1, 6, 8)
+        y = apply_rope(x, rope(2, 3, torch.device("cpu")))
+        assert torch.allclose(x.norm(dim=-1), y.norm(dim=-1), atol=1e-5)
+        assert torch.allclose(x[..., 0, :], y[..., 0, :])  # position (0, 0) is not rotated
+
+
+class TestRayEmbedding:
+    def test_shape_and_channels(self):
+        emb = RayEmbedding(RayEmbeddingConfig(num_freqs=4, include_ray=True))
+        out = emb(lonlat_map(8, 16)[None])
+        assert emb.out_channels == 4 * 4 + 3
+        assert out.shape == (1, 19, 8, 16)
+
+    def test_known_values(self):
+        emb = RayEmbedding(RayEmbeddingConfig(num_freqs=2, include_ray=True))
+        ll = torch.tensor([0.3, -0.2]).view(1, 2, 1, 1)
+        out = emb(ll)[0, :, 0, 0]
+        lon, lat = 0.3, -0.2
+        expected = [math.sin(lon), math.sin(2 * lon), math.cos(lon), math.cos(2 * lon),
+                    math.sin(lat), math.sin(2 * lat), math.cos(lat), math.cos(2 * lat)]
+        ray = lonlat_to_ray(np.array(lon), np.array(lat))
+        assert np.allclose(out.numpy(), expected + list(ray), atol=1e-6)
+
+    def test_crop_equals_crop_of_full_embedding(self):
+        emb = RayEmbedding()
+        full = emb(lonlat_map(32, 64)[None])
+        crop = emb(lonlat_map(32, 64, crop=(5, 17, 12, 20))[None])
+        assert torch.allclose(crop, full[..., 5:17, 17:37], atol=1e-6)
+
+    def test_partial_fov_uses_true_coordinates(self):
+        fov = (-90.0, 90.0, -45.0, 45.0)
+        ll = lonlat_map(16, 32, fov)
+        lon, lat = lonlat_grid(16, 32, fov)
+        assert np.allclose(ll[0].numpy(), lon, atol=1e-6) and np.allclose(ll[1].numpy(), lat, atol=1e-6)
+        assert ll[0].min() > -math.pi / 2 and ll[0].max() < math.pi / 2
+
+    def test_continuous_across_the_seam(self):
+        emb = RayEmbedding()
+        ll = torch.tensor([[math.pi - 1e-6, -math.pi + 1e-6], [0.1, 0.1]]).view(1, 2, 1, 2)
+        out = emb(ll)[0, :, 0]
+        assert torch.allclose(out[:, 0], out[:, 1], atol=1e-4)
+
+    def test_tokens_average_patches(self):
+        emb = RayEmbedding()
+        ll = lonlat_map(32, 64)[None]
+        tok = emb.tokens(ll, 16)
+        assert tok.shape == (1, 8, emb.out_channels)
+        assert torch.allclose(tok[0, 0], emb(ll)[0, :, :16, :16].mean(dim=(1, 2)), atol=1e-6)
+
+    def test_bad_crop(self):
+        with pytest.raises(ValueError, match="crop"):
+            lonlat_map(8, 16, crop=(4, 0, 8, 4))
+
+
+class TestRayCrossAttention:
+    def test_shape_and_dependence_on_rays(self):
+        ca = RayCrossAttention(32, 19, CrossAttentionConfig(heads=2))
+        x, rays = torch.randn(2, 6, 32), torch.randn(2, 6, 19)
+        rope = RotaryEmbedding2D(16, 100.0)(2, 3, torch.device("cpu"))
+        out = ca(x, rays, rope)
+        assert out.shape == x.shape
+        assert not torch.allclose(out, ca(x, torch.randn(2, 6, 19), rope))
+
+    def test_bad_heads(self):
+        with pytest.raises(ValueError, match="heads"):
+            RayCrossAttention(30, 8, CrossAttentionConfig(heads=4))
+
+
+class TestDecoder:
+    @pytest.mark.parametrize("out_stride", [1, 2, 4])
+    def test_latent_resolution(self, out_stride):
+        dec = FPNDecoder(32, 16, DecoderConfig((8, 16, 16), (4.0, 2.0, 0.5), 12, out_stride))
+        feats = [torch.randn(1, 32, 2, 5) for _ in range(3)]
+        y = dec(feats, (32, 80))
+        assert y.shape[-2:] == (32 // out_stride, 80 // out_stride)
+        assert y.shape[1] == dec.out_channels
+
+    def test_invalid_configs(self):
+        with pytest.raises(ValueError, match="power of two"):
+            FPNDecoder(32, 16, DecoderConfig((8,), (3.0,), 8, 2))
+        with pytest.raises(ValueError, match="out_stride"):
+            FPNDecoder(32, 16, DecoderConfig((8, 8), (2.0, 1.0), 8, 16))
+        with pytest.raises(ValueError, match="decrease"):
+            FPNDecoder(32, 16, DecoderConfig((8, 8), (1.0, 2.0), 8, 2))
+
+
+class TestHead:
+    def test_unit_normals_at_image_size(self):
+        head = NormalHead(12, HeadConfig(hidden_channels=8))
+        n = head(torch.randn(2, 12, 8, 16), (16, 32))
+        assert n.shape == (2, 3, 16, 32)
+        assert torch.allclose(n.norm(dim=1), torch.ones(2, 16, 32), atol=1e-5)
