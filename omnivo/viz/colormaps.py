@@ -45,6 +45,8 @@ UNCERTAINTY_CMAP = "inferno"
 
 ROBUST_PERCENTILES = (1.0, 99.0)
 """Percentiles of the valid values that set a range left as None."""
+MAX_RANGE_SAMPLES = 50_000
+"""The percentiles are taken on at most about this many valid values (evenly strided)."""
 
 
 @lru_cache(maxsize=None)
@@ -61,7 +63,9 @@ def colormap_lut(name: str) -> np.ndarray:
 
 
 def _robust_range(values: np.ndarray) -> tuple[float, float]:
-    lo, hi = np.percentile(values, ROBUST_PERCENTILES)
+    """Robust (low, high) of values (K,): percentiles of at most :data:`MAX_RANGE_SAMPLES` of them."""
+    stride = max(1, values.size // MAX_RANGE_SAMPLES)
+    lo, hi = np.percentile(values[::stride], ROBUST_PERCENTILES)
     return float(lo), float(hi)
 
 
@@ -80,25 +84,33 @@ def colorize(
     vmin, vmax: value range mapped to the darkest and lightest colour (clipped outside);
     None = robust percentiles of the valid values.  log_scale: map log(value) instead.
     """
-    values = np.asarray(values, dtype=np.float64)
+    values = np.asarray(values, dtype=np.float32)
     ok = np.isfinite(values)
     if valid is not None:
         ok &= np.asarray(valid, dtype=bool)
     if log_scale:
         ok &= values > 0
     lut = colormap_lut(cmap)
-    out = np.empty(values.shape + (3,), dtype=np.uint8)
-    out[...] = INVALID_RGB
     if not ok.any():
+        out = np.empty(values.shape + (3,), dtype=np.uint8)
+        out[...] = INVALID_RGB
         return out
-    x = np.log(values[ok]) if log_scale else values[ok]
-    lo, hi = _robust_range(x)
+    x = np.where(ok, values, 1.0 if log_scale else 0.0)
+    if log_scale:
+        x = np.log(x)
+    lo, hi = _robust_range(x[ok]) if vmin is None or vmax is None else (0.0, 0.0)
     if vmin is not None:
         lo = float(np.log(vmin)) if log_scale else float(vmin)
     if vmax is not None:
         hi = float(np.log(vmax)) if log_scale else float(vmax)
-    t = np.clip((x - lo) / (hi - lo), 0.0, 1.0) if hi > lo else np.full_like(x, 0.5)
-    out[ok] = lut[np.rint(t * (len(lut) - 1)).astype(np.intp)]
+    top = len(lut) - 1
+    if hi > lo:
+        index = np.clip((x - lo) * (top / (hi - lo)), 0, top)
+        index = np.rint(index, out=index).astype(np.intp)
+    else:
+        index = np.full(x.shape, round(0.5 * top), dtype=np.intp)
+    out = lut.take(index, axis=0)
+    out[~ok] = INVALID_RGB
     return out
 
 
@@ -113,7 +125,7 @@ def colorize_depth(
     depth_m: np.ndarray, min_depth_m: float | None = None, max_depth_m: float | None = None
 ) -> np.ndarray:
     """Radial depth (H, W) m (0 = invalid) → (H, W, 3) uint8; lighter = closer (linear in 1/depth)."""
-    depth_m = np.asarray(depth_m, dtype=np.float64)
+    depth_m = np.asarray(depth_m, dtype=np.float32)
     with np.errstate(divide="ignore", invalid="ignore"):
         inverse = np.where(depth_m > 0, 1.0 / depth_m, np.nan)
     return colorize(
