@@ -406,7 +406,7 @@ class RerunLogger:
     def _log_poses(self, view: FrameView) -> None:
         if view.T_world_cam is None:
             return
-        rr, rec, cfg = self._rr, self.rec, self.config
+        rr, rec = self._rr, self.rec
         T = np.asarray(view.T_world_cam, dtype=np.float64)
         rec.log(CAMERA, rr.Transform3D(translation=T[:3, 3], mat3x3=T[:3, :3]))
         self._est_positions[view.index] = T[:3, 3]
