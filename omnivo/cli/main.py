@@ -9,7 +9,7 @@ import sys
 from omnivo import __version__
 from omnivo.errors import OmnivoError
 
-COMMANDS: tuple[str, ...] = ("info", "eval", "stereo", "synth", "train", "normals", "eval_normals", "demo")
+COMMANDS: tuple[str, ...] = ("info", "run", "eval", "eval_map", "stereo", "eval_stereo", "synth", "train", "normals", "eval_normals", "demo")
 """Subcommand modules under omnivo.cli, in the order ``omnivo --help`` lists them."""
 
 EXIT_ERROR = 2

@@ -28,7 +28,7 @@ class FlowConfig:
 
     method: str = "dis"
     """Flow backend name (``omnivo.vo.flow.flow_backends()``)."""
-    preset: str = "fast"
+    preset: str = "ultrafast"
     """OpenCV DIS preset: ``ultrafast``, ``fast`` or ``medium``."""
 
 
@@ -47,6 +47,10 @@ class MatchingConfig:
     """Minimum Shi-Tomasi score (min eigenvalue of the structure tensor, image in [0, 1])."""
     corner_block_size: int = 5
     """Window (px) of the structure tensor."""
+    refine_window: int = 15
+    """Lucas-Kanade window (px) refining each match at its keypoint; 0 = use the dense flow as is."""
+    refine_levels: int = 1
+    """Pyramid levels of the refinement (0 = the face resolution only)."""
     fb_threshold_px: float = 0.75
     """Maximum forward-backward round-trip error (face pixels)."""
     min_keypoints: int = 30
@@ -148,7 +152,11 @@ class MapConfig:
     max_depth_sigma_m: float = 0.1
     """Depth with a larger σ is not fused (uncertainty filtering of the map)."""
     face_size: int = 0
-    """Side of the pinhole faces that are fused; 0 = ``ERP width / 4``."""
+    """Side of the pinhole faces that are fused; 0 = ``2 · ERP width / π`` (twice the ERP's resolution)."""
+    max_incidence_deg: float = 75.0
+    """Surfaces seen more obliquely than this (angle between ray and normal) are not fused."""
+    min_weight: float = 0.5
+    """Only voxels with more TSDF weight than this are extracted (1 per fused observation)."""
 
 
 @dataclass
@@ -156,8 +164,8 @@ class OdometryConfig:
     """Everything the tracker needs.  ``stereo`` is the backend name (``omnivo.stereo.load``)."""
 
     stereo: str = "sgbm"
-    gt_uncertainty_px: float = 0.05
-    """Disparity σ (px) the ``gt`` depth backend reports (quantisation of rendered depth)."""
+    stereo_options: dict = field(default_factory=dict)
+    """Keyword options of the stereo backend (``omnivo.stereo.load(stereo, **stereo_options)``)."""
     flow: FlowConfig = field(default_factory=FlowConfig)
     matching: MatchingConfig = field(default_factory=MatchingConfig)
     lifting: LiftingConfig = field(default_factory=LiftingConfig)
@@ -183,6 +191,10 @@ def _coerce(value: Any, typ: Any, where: str) -> Any:
         if typ is int and float(value) != int(value):
             raise ConfigError(f"{where}: expected an integer, got {value!r}")
         return typ(value)
+    if typ is dict:
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
+        return dict(value)
     if typ is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected a string, got {value!r}")

@@ -1,0 +1,67 @@
+"""``omnivo run SEQ --out OUT``: visual odometry (and the dense map) of a sequence folder."""
+
+from __future__ import annotations
+
+from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
+
+DEFAULT_STEREO = "sgbm"
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser(
+        "run", help="run the visual odometry on a sequence folder",
+        description=("Tracks every frame (stereo depth, cubemap flow matches, uncertainty-filtered 3D alignment, "
+                     "GTSAM pose graph) and fuses keyframe depth into a TSDF map. Writes trajectory.tum, "
+                     "trajectory_kitti.txt, frames.jsonl, map_mesh.ply, map_points.ply and run.json into OUT; "
+                     "with ground truth it prints RTE, RRE (1 frame apart) and ATE."))
+    p.add_argument("sequence", help="sequence folder (calib.yaml, top/, bottom/, …)")
+    p.add_argument("--out", required=True, help="output folder (created; existing files are replaced)")
+    p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
+                                    "'gt' uses the sequence's ground-truth depth")
+    p.add_argument("--config", help="YAML config file (keys of omnivo.vo.config.OdometryConfig)")
+    p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.add_argument("--no-map", action="store_true", help="do not build the TSDF map")
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_rerun_argument(p)
+    p.set_defaults(func=run)
+
+
+def format_summary(summary) -> str:
+    """Human-readable lines about a finished run."""
+    lines = [f"{summary.frames} frames, {summary.lost} lost, {summary.keyframes} keyframes; "
+             f"{summary.tracking_fps:.1f} fps tracking, {summary.end_to_end_fps:.1f} fps end to end"]
+    if summary.metrics:
+        m = summary.metrics
+        lines.append(f"RTE {m['rte_m']['rmse']:.4f} m/frame   RRE {m['rre_deg']['rmse']:.4f} deg/frame   "
+                     f"ATE {m['ate_m']['rmse']:.4f} m   (RMSE; RPE delta 1 frame, ATE after SE(3) alignment)")
+    if summary.map_metrics:
+        mm = summary.map_metrics
+        lines.append(f"map accuracy {mm['accuracy_mean_m']:.4f} m (mean), completeness "
+                     f"{100 * mm['completeness']:.1f} % within {mm['threshold_m']:.2f} m")
+    lines.append(f"outputs in {summary.out_dir}")
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    from omnivo.vo.run import run_sequence
+
+    viewer = None
+    if args.rerun:
+        from omnivo.io.sequence import open_sequence
+
+        viewer = attach_rerun(args.rerun, ground_truth=open_sequence(args.sequence).gt_poses)
+
+    def on_finish(run_result, files):
+        if viewer is not None:
+            viewer.log_final(run_result, mesh=files.get("map_mesh"))
+
+    try:
+        summary = run_sequence(args.sequence, args.out, stereo=args.stereo, config_path=args.config,
+                               max_frames=args.max_frames, build_map=False if args.no_map else None,
+                               progress=not args.quiet, on_frame=viewer, on_finish=on_finish)
+    finally:
+        if viewer is not None:
+            viewer.close()
+    if not args.quiet:
+        print(format_summary(summary))
+    return 0

@@ -1,0 +1,116 @@
+"""Lift matched rays to 3D with a frame's stereo depth, with per-point covariances and the filter.
+
+A ray's depth r is read bilinearly from the ERP depth map (rejected when its four neighbours are
+not all valid or straddle a depth discontinuity).  The depth standard deviation comes from the
+disparity uncertainty σ_d (px) through the stereo geometry, σ_r = |∂r/∂d| · σ_d, and the point's
+covariance is
+
+    Σ = σ_r² · r̂r̂ᵀ + σ_⊥² · (I − r̂r̂ᵀ),    σ_⊥ = r · σ_match · (lat_range / H)
+
+(long along the viewing ray, thin across it).  The uncertainty filter of the paper drops points
+with σ_r above ``max_depth_sigma_m`` or σ_r / r above ``max_relative_depth_sigma``; with
+``filter: false`` (the ablation) only invalid and out-of-range depths are dropped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from omnivo.geometry.erp import is_full_sphere, lat_range, ray_to_lonlat, ray_to_pixel
+from omnivo.geometry.spherical_stereo import ddepth_ddisparity, depth_to_disparity
+from .config import LiftingConfig
+
+MAX_INCIDENCE_DEG = 80.0
+"""A surface seen more obliquely than this is treated as a depth edge: four depth neighbours whose
+spread exceeds ``tan(80°) · pixel angle`` of their minimum straddle an edge."""
+
+
+@dataclass
+class LiftedPoints:
+    """3D points of rays in one camera frame.
+
+    points: (N, 3); covariances: (N, 3, 3); depth, depth_sigma: (N,) m; valid: (N,) bool
+    (usable for alignment).  ``invalid``: rays with no usable depth (no stereo, an edge, out of
+    range); ``filtered``: valid depth dropped by the uncertainty filter.
+    """
+
+    points: np.ndarray
+    covariances: np.ndarray
+    depth: np.ndarray
+    depth_sigma: np.ndarray
+    valid: np.ndarray
+    invalid: int
+    filtered: int
+
+
+def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg=None):
+    """Bilinear depth and disparity σ of an ERP map at rays.
+
+    rays: (N, 3); depth: (H, W) m (0 = invalid); sigma: (H, W) px.
+    Returns (depth (N,), sigma (N,), ok (N,) bool); ``ok`` False where a neighbour is invalid or
+    the neighbours straddle a depth discontinuity.
+    """
+    h, w = depth.shape
+    u, v = ray_to_pixel(rays, w, h, fov_deg)
+    wrap = is_full_sphere(fov_deg)
+    inside = np.isfinite(u) & np.isfinite(v) & (v >= 0) & (v <= h - 1)
+    if not wrap:
+        inside &= (u >= 0) & (u <= w - 1)
+    u = np.where(inside, u, 0.0)
+    v = np.where(inside, v, 0.0)
+    u0 = np.floor(u).astype(np.int64)
+    v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
+    au, av = u - u0, v - v0
+    u1 = (u0 + 1) % w if wrap else np.minimum(u0 + 1, w - 1)
+    u0 = u0 % w if wrap else u0
+    corners = [(v0, u0), (v0, u1), (v0 + 1, u0), (v0 + 1, u1)]
+    weights = [(1 - av) * (1 - au), (1 - av) * au, av * (1 - au), av * au]
+    d = np.stack([depth[r, c] for r, c in corners])
+    s = np.stack([sigma[r, c] for r, c in corners])
+    ok = inside & (d > 0).all(0) & np.isfinite(d).all(0) & np.isfinite(s).all(0)
+    d_min = np.where(ok, d.min(0), 1.0)
+    max_jump = math.tan(math.radians(MAX_INCIDENCE_DEG)) * lat_range(fov_deg) / h
+    ok &= (d.max(0) - d_min) <= max_jump * d_min
+    wts = np.stack(weights)
+    return (wts * np.where(ok, d, 0.0)).sum(0), (wts * np.where(ok, s, 0.0)).sum(0), ok
+
+
+def depth_sigma(rays: np.ndarray, depth: np.ndarray, disparity_sigma_px: np.ndarray, baseline: float,
+                erp_height: int, fov_deg=None) -> np.ndarray:
+    """σ_r = |∂r/∂d| · σ_d for radial depths (N,) along rays (N, 3) → (N,) metres."""
+    _, lat = ray_to_lonlat(rays)
+    theta = np.pi / 2 - lat
+    d = depth_to_disparity(depth, theta, baseline)
+    px = lat_range(fov_deg) / erp_height
+    with np.errstate(divide="ignore", invalid="ignore"):
+        g = np.abs(ddepth_ddisparity(d, theta, baseline)) * px
+    return np.where(np.isfinite(g), g * disparity_sigma_px, np.inf)
+
+
+def ray_covariances(rays: np.ndarray, sigma_along: np.ndarray, sigma_across: np.ndarray) -> np.ndarray:
+    """Covariances (N, 3, 3) with σ_along on the unit rays (N, 3) and σ_across (N,) perpendicular."""
+    rr = rays[:, :, None] * rays[:, None, :]
+    a = (sigma_along ** 2)[:, None, None]
+    c = (sigma_across ** 2)[:, None, None]
+    return a * rr + c * (np.eye(3) - rr)
+
+
+def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, baseline: float,
+         cfg: LiftingConfig = LiftingConfig(), fov_deg=None) -> LiftedPoints:
+    """Lift unit rays (N, 3) with an ERP depth map (H, W) and its disparity σ map (H, W) px."""
+    rays = np.asarray(rays, dtype=np.float64)
+    r, s_d, ok = sample_depth(rays, depth, disparity_sigma, fov_deg)
+    ok &= (r >= cfg.min_depth_m) & (r <= cfg.max_depth_m)
+    s_d = np.maximum(s_d, cfg.min_disparity_sigma_px)
+    s_r = np.where(ok, depth_sigma(rays, np.where(ok, r, 1.0), s_d, baseline, depth.shape[0], fov_deg), np.inf)
+    ok &= np.isfinite(s_r)
+    keep = ok.copy()
+    if cfg.filter:
+        keep &= (s_r <= cfg.max_depth_sigma_m) & (s_r <= cfg.max_relative_depth_sigma * r)
+    across = r * cfg.match_sigma_px * (lat_range(fov_deg) / depth.shape[0])
+    cov = ray_covariances(rays, np.where(ok, s_r, 1.0), np.where(ok, across, 1.0))
+    return LiftedPoints(rays * r[:, None], cov, r, s_r, keep, invalid=int((~ok).sum()),
+                        filtered=int((ok & ~keep).sum()))

@@ -1,0 +1,212 @@
+"""Frame-to-frame matching on cubemap faces: grid keypoints, dense flow, forward-backward check.
+
+Both frames' bottom images are projected to six overlapping pinhole faces
+(:class:`~omnivo.geometry.cubemap.CubemapProjector`, face FOV > 90°).  Keypoints are picked on
+every face, one per grid cell by Shi-Tomasi corner score, but only inside the face's own 90° core
+(the directions for which that face is the most aligned), so every direction of the sphere is
+sampled once.  Dense flow is computed on each face in both directions; a keypoint is matched when its
+forward-flow end point stays on the (overlapping) face and the backward flow brings it back within
+``fb_threshold_px``.  The dense flow's end points are refined by Lucas-Kanade at the keypoints
+only (``refine_window``; cheap, and several times more precise than a coarse DIS preset).  End points that leave the face are *counted* (``dropped_border``), never
+silently lost; with the overlap a match has to move more than (FOV − 90°) / 2 to be dropped.
+Matches are returned as unit rays in each frame's camera frame.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from omnivo.geometry.cubemap import NUM_FACES, CubemapConfig, CubemapProjector, face_pixel_to_ray
+from .config import MatchingConfig
+from .flow import OpticalFlow
+
+CORE_HALF_ANGLE_DEG = 45.0
+"""Half angle of a face's own region (six 90° faces tile the sphere)."""
+LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
+"""Lucas-Kanade refinement: at most 20 iterations or a step below 0.01 px."""
+GREY_SCALE = 1.0 / 255.0
+"""uint8 grey → [0, 1] before the corner score, so ``min_corner_score`` is image-independent."""
+
+
+def auto_face_size(erp_width: int, face_fov_deg: float) -> int:
+    """Face side whose centre pixel spans the ERP's angular pixel size (2π / W)."""
+    focal = erp_width / (2.0 * math.pi)
+    return int(round(2.0 * focal * math.tan(math.radians(face_fov_deg) / 2.0)))
+
+
+@dataclass
+class FaceView:
+    """One frame on the cubemap: grey faces and keypoints.
+
+    faces: (6, N, N) uint8 grey; kp_face: (K,) int face index; kp_xy: (K, 2) float face pixel
+    index coordinates; kp_rays: (K, 3) unit rays in the camera frame.
+    """
+
+    faces: np.ndarray
+    kp_face: np.ndarray
+    kp_xy: np.ndarray
+    kp_rays: np.ndarray
+
+    @property
+    def num_keypoints(self) -> int:
+        return len(self.kp_face)
+
+
+@dataclass
+class Matches:
+    """Matches from a reference view's keypoints to a target view.
+
+    index: (M,) keypoint indices into the reference view; face: (M,) face of the keypoint;
+    xy_ref, xy_tgt: (M, 2) face pixel coordinates in the reference and target faces (same face);
+    rays_ref, rays_tgt: (M, 3) unit rays in each frame's camera frame.
+    Counts: keypoints (of the reference), dropped_border (end point left the face or the image's
+    field of view), fb_rejected (failed the forward-backward check).
+    """
+
+    index: np.ndarray
+    face: np.ndarray
+    xy_ref: np.ndarray
+    xy_tgt: np.ndarray
+    rays_ref: np.ndarray
+    rays_tgt: np.ndarray
+    keypoints: int
+    dropped_border: int
+    fb_rejected: int
+
+    def __len__(self) -> int:
+        return len(self.index)
+
+    def subset(self, keep: np.ndarray) -> "Matches":
+        """The matches selected by a boolean mask (counts unchanged)."""
+        return Matches(self.index[keep], self.face[keep], self.xy_ref[keep], self.xy_tgt[keep],
+                       self.rays_ref[keep], self.rays_tgt[keep], self.keypoints, self.dropped_border,
+                       self.fb_rejected)
+
+
+def sample_faces(maps: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Bilinear samples of per-face maps at face pixel coordinates (clamped to the face).
+
+    maps: (6, N, N, C); face: (M,) int; xy: (M, 2) → (M, C).
+    """
+    n = maps.shape[1]
+    x = np.clip(xy[:, 0], 0, n - 1)
+    y = np.clip(xy[:, 1], 0, n - 1)
+    x0 = np.minimum(np.floor(x).astype(np.int64), n - 2)
+    y0 = np.minimum(np.floor(y).astype(np.int64), n - 2)
+    ax, ay = (x - x0)[:, None], (y - y0)[:, None]
+    v00 = maps[face, y0, x0]
+    v01 = maps[face, y0, x0 + 1]
+    v10 = maps[face, y0 + 1, x0]
+    v11 = maps[face, y0 + 1, x0 + 1]
+    return (1 - ay) * ((1 - ax) * v00 + ax * v01) + ay * ((1 - ax) * v10 + ax * v11)
+
+
+class CubemapMatcher:
+    """Keypoints and flow matches on the cubemap of an ERP camera of fixed size.
+
+    cfg: matching settings; erp_height, erp_width, fov_deg: the ERP images; flow: an
+    :class:`~omnivo.vo.flow.OpticalFlow` backend.  Lookup maps are built once here.
+    """
+
+    def __init__(self, cfg: MatchingConfig, erp_height: int, erp_width: int, fov_deg, flow: OpticalFlow):
+        self.cfg = cfg
+        self.flow = flow
+        size = cfg.face_size or auto_face_size(erp_width, cfg.face_fov_deg)
+        self.cube = CubemapConfig(face_size=size, fov_deg=cfg.face_fov_deg)
+        self.projector = CubemapProjector(self.cube, erp_height, erp_width, fov_deg)
+        self._core = self._core_slice()
+        # the grid covers the core; each face pixel of the core belongs to one cell
+        core_px = self._core.stop - self._core.start
+        self._cell = core_px // cfg.grid_cells
+        self._grid_px = self._cell * cfg.grid_cells
+        valid = self.projector.face_valid[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
+        self._valid_core = valid
+
+    @property
+    def face_size(self) -> int:
+        return self.cube.face_size
+
+    def _core_slice(self) -> slice:
+        """Face pixel range [lo, hi) of the 90° core on both axes."""
+        half = self.cube.focal * math.tan(math.radians(CORE_HALF_ANGLE_DEG))
+        lo = int(math.ceil(self.cube.center - half))
+        hi = int(math.floor(self.cube.center + half)) + 1
+        return slice(max(lo, 0), min(hi, self.cube.face_size))
+
+    def grey_faces(self, rgb: np.ndarray) -> np.ndarray:
+        """ERP RGB (H, W, 3) uint8 → grey faces (6, N, N) uint8."""
+        grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+        return self.projector.erp_to_faces(grey)
+
+    def view(self, rgb: np.ndarray) -> FaceView:
+        """Project a bottom image and pick its grid keypoints."""
+        faces = self.grey_faces(rgb)
+        face, xy = self.keypoints(faces)
+        rays = face_pixel_to_ray(face, xy[:, 0], xy[:, 1], self.cube)
+        return FaceView(faces, face, xy, rays)
+
+    def keypoints(self, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Best Shi-Tomasi corner per grid cell of each face's core.
+
+        faces: (6, N, N) uint8.  Returns (face (K,) int, xy (K, 2) float face pixel coordinates).
+        """
+        g, c, lo = self.cfg.grid_cells, self._cell, self._core.start
+        scores = np.stack([cv2.cornerMinEigenVal(f.astype(np.float32) * GREY_SCALE, self.cfg.corner_block_size)
+                           for f in faces])
+        core = scores[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
+        core = np.where(self._valid_core, core, -np.inf)
+        cells = core.reshape(NUM_FACES, g, c, g, c).transpose(0, 1, 3, 2, 4).reshape(NUM_FACES, g, g, c * c)
+        best = cells.argmax(-1)
+        best_score = np.take_along_axis(cells, best[..., None], -1)[..., 0]
+        face, gy, gx = np.nonzero(best_score > self.cfg.min_corner_score)
+        b = best[face, gy, gx]
+        x = lo + gx * c + b % c
+        y = lo + gy * c + b // c
+        return face.astype(np.int64), np.stack([x, y], axis=-1).astype(np.float64)
+
+    def _refine(self, faces_0, faces_1, face, xy0, xy1):
+        """Lucas-Kanade refinement of end points ``xy1`` (M, 2) of ``xy0`` on each face (M,)."""
+        if self.cfg.refine_window <= 0:
+            return xy1, np.ones(len(xy1), bool)
+        win = (self.cfg.refine_window, self.cfg.refine_window)
+        out, ok = xy1.copy(), np.zeros(len(xy1), bool)
+        for f in np.unique(face):
+            s = face == f
+            p1, status, _ = cv2.calcOpticalFlowPyrLK(
+                faces_0[f], faces_1[f], xy0[s].astype(np.float32).reshape(-1, 1, 2),
+                xy1[s].astype(np.float32).reshape(-1, 1, 2), winSize=win, maxLevel=self.cfg.refine_levels,
+                criteria=LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
+            out[s], ok[s] = p1.reshape(-1, 2), status.ravel() == 1
+        return out, ok
+
+    def match(self, ref: FaceView, tgt: FaceView) -> Matches:
+        """Match the keypoints of ``ref`` into ``tgt`` with forward-backward checked flow."""
+        n = self.face_size
+        empty = np.zeros((0,), np.int64)
+        if ref.num_keypoints == 0:
+            return Matches(empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)),
+                           np.zeros((0, 3)), 0, 0, 0)
+        faces = np.unique(ref.kp_face)
+        fwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
+        bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
+        fwd[faces] = self.flow(ref.faces[faces], tgt.faces[faces])
+        bwd[faces] = self.flow(tgt.faces[faces], ref.faces[faces])
+        kf, kxy = ref.kp_face, ref.kp_xy
+        xy1 = kxy + fwd[kf, kxy[:, 1].astype(np.int64), kxy[:, 0].astype(np.int64)]
+        xy1, ok1 = self._refine(ref.faces, tgt.faces, kf, kxy, xy1)
+        on_face = (xy1 >= 0).all(-1) & (xy1 <= n - 1).all(-1)
+        on_face[on_face] &= self.projector.face_valid[kf[on_face], np.rint(xy1[on_face, 1]).astype(np.int64),
+                                                      np.rint(xy1[on_face, 0]).astype(np.int64)]
+        back = xy1 + sample_faces(bwd, kf, xy1)
+        back, ok2 = self._refine(tgt.faces, ref.faces, kf, xy1, back)
+        fb_ok = ok1 & ok2 & (np.linalg.norm(back - kxy, axis=-1) < self.cfg.fb_threshold_px)
+        keep = on_face & fb_ok
+        idx = np.nonzero(keep)[0]
+        rays_tgt = face_pixel_to_ray(kf[idx], xy1[idx, 0], xy1[idx, 1], self.cube)
+        return Matches(idx, kf[idx], kxy[idx], xy1[idx], ref.kp_rays[idx], rays_tgt,
+                       keypoints=ref.num_keypoints, dropped_border=int((~on_face).sum()),
+                       fb_rejected=int((on_face & ~fb_ok).sum()))

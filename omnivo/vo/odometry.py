@@ -1,0 +1,315 @@
+"""The streaming tracker: ``vo = Odometry(config, stereo, calib); vo.track(frame); vo.finish()``.
+
+Per frame: stereo depth → cubemap view with grid keypoints → keypoints lifted to 3D → flow matches
+against the current keyframe (and the previous frame) → 3D–3D alignment with covariances → pose
+graph edges, ISAM2 update.  A frame that cannot be aligned (too few inliers, black or texture-less
+images, no depth) is *lost*: its pose is the constant-velocity prediction, tied to the previous
+frame by a loose edge, and tracking resumes at the next good frame (a textured lost frame becomes
+a keyframe so that the following frames can track against it).
+
+World frame = the first frame's bottom camera frame; poses are ``T_world_cam``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from omnivo.geometry.poses import invert
+from omnivo.stereo import StereoResult
+from .alignment import AlignmentResult, align
+from .config import OdometryConfig
+from .flow import make_flow
+from .gt_depth import stereo_for_frame
+from .keyframes import KeyframeSelector, TrackedView
+from .lifting import lift
+from .matching import CubemapMatcher, Matches
+from .pose_graph import PoseGraph
+
+STATUS_INIT = "init"
+STATUS_TRACKED = "tracked"
+STATUS_LOST = "lost"
+
+
+@dataclass
+class Edge:
+    """One alignment of the current frame to a reference frame (keyframe or previous frame)."""
+
+    ref_index: int
+    matches: Matches
+    lifted: np.ndarray
+    """(M,) bool: both ends of the match have usable 3D points."""
+    alignment: AlignmentResult
+
+    @property
+    def inlier_flags(self) -> np.ndarray:
+        """(M,) bool per match: lifted and an alignment inlier."""
+        flags = np.zeros(len(self.matches), bool)
+        flags[np.nonzero(self.lifted)[0]] = self.alignment.inliers
+        return flags
+
+
+@dataclass
+class FrameResult:
+    """What ``track`` returns for one frame (all a live viewer shows).
+
+    Arrays reference the tracker's data (not copies).  ``T_world_cam`` is the pose after this
+    frame's ISAM2 update (the final, optimised poses are in :class:`RunResult`).
+    """
+
+    index: int
+    name: str
+    timestamp: float
+    status: str
+    """``init`` (first frame), ``tracked`` or ``lost`` (constant-velocity fallback)."""
+    is_keyframe: bool
+    keyframe_index: int
+    """The keyframe this frame was tracked against (the matches start there)."""
+    T_world_cam: np.ndarray
+    T_world_cam_gt: np.ndarray | None
+    """The frame's ground-truth pose in the ground truth's own world (None without GT)."""
+    top: np.ndarray
+    bottom: np.ndarray
+    stereo: StereoResult
+    faces: np.ndarray
+    """(6, N, N) uint8 grey cubemap faces of the bottom image."""
+    keyframe_faces: np.ndarray
+    """(6, N, N) grey faces of the keyframe the matches start from."""
+    matches: Matches | None
+    """Matches keyframe → this frame (None for the first / texture-less frames)."""
+    match_inliers: np.ndarray
+    """(M,) bool alignment inlier flag per match (False = outlier or no usable depth)."""
+    keyframe_T_world_cam: np.ndarray
+    keyframe_points: np.ndarray
+    """(K, 3) the keyframe's lifted keypoints in the keyframe's camera frame."""
+    counts: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    reason: str = ""
+    """Why the frame was lost or became a keyframe."""
+
+    def to_json(self) -> dict:
+        """The line written to ``frames.jsonl`` (plain JSON types)."""
+        return {"index": self.index, "name": self.name, "timestamp": self.timestamp, "status": self.status,
+                "keyframe": self.is_keyframe, "keyframe_index": self.keyframe_index, "reason": self.reason,
+                **self.counts, "timings_ms": {k: round(1e3 * v, 3) for k, v in self.timings.items()}}
+
+
+@dataclass
+class RunResult:
+    """What ``finish`` returns: the optimised trajectory and the run's totals."""
+
+    indices: np.ndarray
+    timestamps: np.ndarray
+    poses: np.ndarray
+    """(N, 4, 4) optimised T_world_cam of every tracked frame."""
+    statuses: list[str]
+    keyframes: list[int]
+    num_edges: int
+    timings: dict
+    """Total seconds per stage."""
+
+    @property
+    def num_lost(self) -> int:
+        return sum(s == STATUS_LOST for s in self.statuses)
+
+
+class _Timer:
+    def __init__(self):
+        self.times: dict[str, float] = {}
+
+    def __call__(self, stage: str):
+        timer = self
+
+        class _Stage:
+            def __enter__(self):
+                self.t0 = time.perf_counter()
+
+            def __exit__(self, *exc):
+                timer.times[stage] = timer.times.get(stage, 0.0) + time.perf_counter() - self.t0
+
+        return _Stage()
+
+
+class Odometry:
+    """Streaming visual odometry of a top-bottom ERP rig.
+
+    config: :class:`OdometryConfig`; stereo: a stereo backend (``omnivo.stereo.load(...)``, or the
+    ``gt`` oracle); calib: the sequence's calibration (baseline, fov_deg).
+    """
+
+    def __init__(self, config: OdometryConfig, stereo, calib):
+        self.cfg = config
+        self.stereo = stereo
+        self.calib = calib
+        self.graph = PoseGraph(config.pose_graph)
+        self.keyframes = KeyframeSelector(config.keyframes)
+        self.flow = make_flow(config.flow)
+        self.matcher: CubemapMatcher | None = None
+        self._rng = np.random.default_rng(config.alignment.seed)
+        self._indices: list[int] = []
+        self._timestamps: list[float] = []
+        self._statuses: list[str] = []
+        self._prev: TrackedView | None = None   # last frame with usable keypoints
+        self._prev_index: int | None = None     # last frame (any)
+        self._T_world_prev = np.eye(4)
+        self._velocity = np.eye(4)               # T_prev_cur of the last tracked step
+        self._totals: dict[str, float] = {}
+
+    # -- per-frame stages ---------------------------------------------------------------------------
+
+    def _prepare(self, frame, timer: _Timer) -> tuple[TrackedView, np.ndarray, np.ndarray]:
+        with timer("stereo"):
+            stereo = stereo_for_frame(self.stereo, frame, self.calib)
+        top, bottom = frame.top, frame.bottom
+        if self.matcher is None:
+            h, w = bottom.shape[:2]
+            self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.calib.fov_deg, self.flow)
+        with timer("keypoints"):
+            view = self.matcher.view(bottom)
+        with timer("lift"):
+            lifted = self._lift(view.kp_rays, stereo)
+        return TrackedView(frame.index, view, stereo, lifted), top, bottom
+
+    def _lift(self, rays, stereo: StereoResult):
+        return lift(rays, stereo.depth, stereo.uncertainty, self.calib.baseline, self.cfg.lifting, self.calib.fov_deg)
+
+    def _textured(self, view: TrackedView) -> bool:
+        return (view.view.num_keypoints >= self.cfg.matching.min_keypoints
+                and view.usable_points >= self.cfg.alignment.min_inliers)
+
+    def _align(self, ref: TrackedView, cur: TrackedView, T_ref_cur_init: np.ndarray, timer: _Timer) -> Edge:
+        with timer("flow"):
+            m = self.matcher.match(ref.view, cur.view)
+        with timer("lift"):
+            tgt = self._lift(m.rays_tgt, cur.stereo)
+        ok = ref.lifted.valid[m.index] & tgt.valid
+        src_i = np.nonzero(ok)[0]
+        ref_i = m.index[src_i]
+        with timer("align"):
+            res = align(tgt.points[src_i], ref.lifted.points[ref_i], tgt.covariances[src_i],
+                        ref.lifted.covariances[ref_i], self.cfg.alignment, T_ref_cur_init, self._rng)
+        return Edge(ref.index, m, ok, res)
+
+    def _pose_of(self, index: int) -> np.ndarray:
+        return self.graph.pose(index)
+
+    # -- public API ---------------------------------------------------------------------------------
+
+    def track(self, frame) -> FrameResult:
+        """Track one frame (frames must come in order); returns its :class:`FrameResult`."""
+        timer = _Timer()
+        t_start = time.perf_counter()
+        cur, top, bottom = self._prepare(frame, timer)
+        if self._prev_index is None:
+            result = self._start(frame, cur, top, bottom)
+        else:
+            result = self._track(frame, cur, top, bottom, timer)
+        timer.times["total"] = time.perf_counter() - t_start
+        result.timings = timer.times
+        for k, v in timer.times.items():
+            self._totals[k] = self._totals.get(k, 0.0) + v
+        self._indices.append(frame.index)
+        self._timestamps.append(float(frame.timestamp))
+        self._statuses.append(result.status)
+        return result
+
+    def _counts(self, cur: TrackedView, edge: Edge | None) -> dict:
+        c = {"keypoints": cur.view.num_keypoints, "lifted": cur.usable_points,
+             "depth_invalid": cur.lifted.invalid, "uncertainty_filtered": cur.lifted.filtered}
+        if edge is not None:
+            m = edge.matches
+            c.update(matches=len(m), dropped_border=m.dropped_border, fb_rejected=m.fb_rejected,
+                     matches_lifted=int(edge.lifted.sum()), inliers=edge.alignment.num_inliers)
+        return c
+
+    def _start(self, frame, cur: TrackedView, top, bottom) -> FrameResult:
+        self.graph.add_pose(frame.index, np.eye(4), prior=True)
+        self.graph.update()
+        self.keyframes.add(cur)
+        self._prev, self._prev_index, self._T_world_prev = cur, frame.index, np.eye(4)
+        return self._result(frame, STATUS_INIT, True, cur, cur, top, bottom, None, np.eye(4), "first frame")
+
+    def _track(self, frame, cur: TrackedView, top, bottom, timer: _Timer) -> FrameResult:
+        kf = self.keyframes.current
+        T_pred = self._T_world_prev @ self._velocity
+        kf_edge, edges, reason = None, [], ""
+        if not self._textured(cur):
+            reason = (f"texture-less or no depth: {cur.view.num_keypoints} keypoints, "
+                      f"{cur.usable_points} with depth")
+        else:
+            T_world_kf = self._pose_of(kf.index)
+            kf_edge = self._align(kf, cur, invert(T_world_kf) @ T_pred, timer)
+            if kf_edge.alignment.success:
+                edges.append(kf_edge)
+            prev = self._prev
+            if self.cfg.keyframes.consecutive_edge and prev is not None and prev.index != kf.index:
+                e = self._align(prev, cur, invert(self._pose_of(prev.index)) @ T_pred, timer)
+                if e.alignment.success:
+                    edges.append(e)
+            if not edges:
+                reason = f"alignment failed: {kf_edge.alignment.reason}"
+        with timer("graph"):
+            if edges:
+                status = STATUS_TRACKED
+                first = edges[0]
+                T_init = self._pose_of(first.ref_index) @ first.alignment.T_dst_src
+                self.graph.add_pose(frame.index, T_init)
+                for e in edges:
+                    self.graph.add_edge(e.ref_index, frame.index, e.alignment.T_dst_src, e.alignment.covariance)
+                if kf_edge.alignment.success:
+                    kf_reason = self.keyframes.reason(kf_edge.alignment.T_dst_src, kf_edge.alignment.num_inliers)
+                else:
+                    kf_reason = "keyframe lost"
+            else:
+                status = STATUS_LOST
+                self.graph.add_pose(frame.index, T_pred)
+                self.graph.add_edge(self._prev_index, frame.index, self._velocity,
+                                    self.graph.fallback_covariance(), robust=False)
+                kf_reason = "resume after loss" if self._textured(cur) else ""
+            if kf_reason:
+                if status == STATUS_TRACKED:
+                    self._extra_edges(cur, T_init, timer)
+                self.keyframes.add(cur)
+                reason = reason or f"new keyframe: {kf_reason}"
+            self.graph.update()
+            T_world_cur = self._pose_of(frame.index)
+        if status == STATUS_TRACKED:
+            self._velocity = invert(self._T_world_prev) @ T_world_cur
+        if self._textured(cur):
+            self._prev = cur
+        self._prev_index, self._T_world_prev = frame.index, T_world_cur
+        return self._result(frame, status, bool(kf_reason), cur, kf, top, bottom, kf_edge, T_world_cur, reason)
+
+    def _extra_edges(self, cur: TrackedView, T_world_cur_init: np.ndarray, timer: _Timer) -> None:
+        """Align a new keyframe to the keyframes before the current one; add the edges that succeed."""
+        for old in self.keyframes.previous():
+            e = self._align(old, cur, invert(self._pose_of(old.index)) @ T_world_cur_init, timer)
+            if e.alignment.success:
+                self.graph.add_edge(old.index, cur.index, e.alignment.T_dst_src, e.alignment.covariance)
+
+    def _result(self, frame, status, is_kf, cur, kf, top, bottom, edge, T_world_cur, reason) -> FrameResult:
+        T_world_kf = T_world_cur if kf is cur else self._pose_of(kf.index)
+        return FrameResult(
+            index=frame.index, name=frame.name, timestamp=float(frame.timestamp), status=status,
+            is_keyframe=is_kf, keyframe_index=kf.index, T_world_cam=T_world_cur, T_world_cam_gt=frame.pose_gt,
+            top=top, bottom=bottom,
+            stereo=cur.stereo, faces=cur.view.faces, keyframe_faces=kf.view.faces,
+            matches=edge.matches if edge is not None else None,
+            match_inliers=edge.inlier_flags if edge is not None else np.zeros(0, bool),
+            keyframe_T_world_cam=T_world_kf, keyframe_points=kf.lifted.points[kf.lifted.valid],
+            counts=self._counts(cur, edge), reason=reason)
+
+    def current_poses(self) -> np.ndarray:
+        """(N, 4, 4) current estimates of all frames tracked so far (for partial trajectories)."""
+        return self.graph.poses(self._indices)
+
+    def finish(self) -> RunResult:
+        """Final optimisation; returns the optimised poses of every frame and the run totals."""
+        if self._indices:
+            self.graph.update()
+        return RunResult(
+            indices=np.array(self._indices, dtype=np.int64), timestamps=np.array(self._timestamps),
+            poses=self.current_poses(), statuses=list(self._statuses), keyframes=list(self.keyframes.indices),
+            num_edges=self.graph.num_edges, timings=dict(self._totals))

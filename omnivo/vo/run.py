@@ -1,0 +1,232 @@
+"""Run the odometry on a sequence folder and write every output (what ``omnivo run`` does).
+
+Outputs in ``out_dir``:
+
+- ``frames.jsonl``: one JSON line per frame, appended and flushed as it runs (status, counts,
+  timings per stage in ms, the pose right after tracking as ``pose_tum``: tx ty tz qx qy qz qw);
+- ``trajectory.tum`` / ``trajectory_kitti.txt``: the optimised T_world_cam of every processed
+  frame (world = the first frame's bottom camera);
+- ``map_mesh.ply`` / ``map_points.ply``: the TSDF map (unless the map is off);
+- ``run.json``: config, versions, totals, fps, and with ground truth the trajectory metrics
+  (``omnivo.eval.trajectory`` ``to_dict()``) and, with a scene mesh, the map metrics.
+
+A failure or Ctrl-C mid-run still writes the trajectory of the frames done so far and ``run.json``
+(with ``"interrupted"`` or ``"error"``; no map), then re-raises.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from omnivo import __version__
+from omnivo.errors import OmnivoError, SequenceError
+from .config import OdometryConfig, load_config
+from .odometry import FrameResult, Odometry, RunResult
+
+VERSIONED_PACKAGES = ("numpy", "opencv-python-headless", "gtsam", "open3d", "evo", "scipy")
+FRAMES_FILE = "frames.jsonl"
+TRAJECTORY_TUM = "trajectory.tum"
+TRAJECTORY_KITTI = "trajectory_kitti.txt"
+MAP_MESH = "map_mesh.ply"
+MAP_POINTS = "map_points.ply"
+RUN_JSON = "run.json"
+
+
+@dataclass
+class RunSummary:
+    """What :func:`run_sequence` did (also written to ``run.json``)."""
+
+    out_dir: Path
+    frames: int
+    lost: int
+    keyframes: int
+    tracking_fps: float
+    """Frames per second of reading + tracking (stereo, matching, alignment, pose graph)."""
+    end_to_end_fps: float
+    """Frames per second including the map build and writing the outputs."""
+    metrics: dict | None
+    map_metrics: dict | None
+    files: dict[str, str] = field(default_factory=dict)
+    run: RunResult | None = None
+
+    @property
+    def poses(self) -> np.ndarray:
+        """(N, 4, 4) optimised T_world_cam (as ``run.poses``)."""
+        return self.run.poses
+
+    @property
+    def timestamps(self) -> np.ndarray:
+        return self.run.timestamps
+
+
+def _versions() -> dict:
+    out = {"omnivo": __version__, "python": platform.python_version()}
+    for pkg in VERSIONED_PACKAGES:
+        try:
+            out[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
+def _frame_line(result: FrameResult, read_s: float) -> str:
+    from omnivo.geometry.poses import pose_to_quat
+
+    t, q = pose_to_quat(result.T_world_cam)
+    d = result.to_json()
+    d["timings_ms"]["read"] = round(1e3 * read_s, 3)
+    d["pose_tum"] = [round(float(x), 7) for x in (*t, *q)]
+    return json.dumps(d)
+
+
+def _trajectory_metrics(seq, run: RunResult) -> dict | None:
+    if seq.gt_poses is None or len(run.indices) < 2:
+        return None
+    from evo.core.trajectory import PoseTrajectory3D
+
+    from omnivo.eval.trajectory import evaluate
+
+    ref = PoseTrajectory3D(poses_se3=list(seq.gt_poses[run.indices]), timestamps=run.timestamps.copy())
+    est = PoseTrajectory3D(poses_se3=list(run.poses), timestamps=run.timestamps.copy())
+    metrics = evaluate(ref, est)
+    return {"metrics": metrics.to_dict(), "T_gt_est": metrics.T_ref_est}
+
+
+def _check_inputs(seq, cfg: OdometryConfig) -> None:
+    if len(seq) < 1:
+        raise SequenceError(f"{seq.root}: the sequence has no frames")
+    if cfg.stereo == "gt" and not seq.has_depth:
+        raise SequenceError(f"{seq.root}: --stereo gt needs ground-truth depth (a depth/ folder); this sequence has none")
+
+
+def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | None = None,
+                 config: OdometryConfig | None = None, config_path: str | Path | None = None,
+                 max_frames: int | None = None, build_map: bool | None = None, progress: bool = True,
+                 on_frame: Callable[[FrameResult], None] | None = None,
+                 on_finish: Callable[[RunResult, dict], None] | None = None) -> RunSummary:
+    """Track a sequence and write the outputs (see the module docstring).
+
+    stereo overrides ``config.stereo``; build_map overrides ``config.map.enabled``;
+    on_frame is called with every :class:`FrameResult` (a live viewer), on_finish with the
+    :class:`RunResult` and the written files (name → path).
+    """
+    import omnivo.stereo
+    from omnivo.io.sequence import open_sequence
+
+    cfg = config if config is not None else load_config(config_path)
+    if stereo is not None:
+        cfg.stereo = stereo
+    if build_map is not None:
+        cfg.map.enabled = build_map
+    seq = open_sequence(sequence)
+    _check_inputs(seq, cfg)
+    matcher = omnivo.stereo.load(cfg.stereo, **cfg.stereo_options)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n = len(seq) if max_frames is None else min(len(seq), max(int(max_frames), 0))
+    vo = Odometry(cfg, matcher, seq.calib)
+    mapper = None
+    state = {"interrupted": False, "error": None}
+    mappers: list = []
+    failure: BaseException | None = None
+    t0 = time.perf_counter()
+    with open(out / FRAMES_FILE, "w", buffering=1) as log:
+        try:
+            _track_all(seq, n, vo, cfg, log, progress, on_frame, mappers)
+        except KeyboardInterrupt as exc:
+            state["interrupted"], failure = True, exc
+        except Exception as exc:  # noqa: BLE001 - outputs so far are written, then it is re-raised
+            state["error"], failure = f"{type(exc).__name__}: {exc}", exc
+    t_track = time.perf_counter() - t0
+    run = vo.finish()
+    mapper = mappers[0] if mappers and failure is None else None
+    summary = _write_outputs(seq, cfg, out, run, mapper, t0, t_track, state)
+    if on_finish is not None:
+        on_finish(run, summary.files)
+    if isinstance(failure, OmnivoError):
+        raise type(failure)(f"{failure} (stopped after {len(run.indices)} frames; partial outputs in {out})") \
+            from failure
+    if failure is not None:
+        raise failure
+    return summary
+
+
+def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bool, on_frame, mappers: list):
+    """Track frames 0 … n−1; the map (created at the first keyframe) is appended to ``mappers``."""
+    from tqdm import tqdm
+
+    from omnivo.mapping.tsdf import TsdfMap
+
+    for i in tqdm(range(n), desc="omnivo run", unit="frame", disable=not progress, dynamic_ncols=True):
+        frame = seq[i]
+        t = time.perf_counter()
+        frame.top, frame.bottom  # read (and check) both images before tracking
+        read_s = time.perf_counter() - t
+        result = vo.track(frame)
+        log.write(_frame_line(result, read_s) + "\n")
+        if cfg.map.enabled and result.is_keyframe:
+            if not mappers:
+                h, w = result.bottom.shape[:2]
+                mappers.append(TsdfMap(cfg.map, h, w, seq.calib.baseline, seq.calib.fov_deg))
+            mappers[0].add(result.index, result.bottom, result.stereo)
+        if on_frame is not None:
+            on_frame(result)
+
+
+def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_track: float, state) -> RunSummary:
+    from omnivo.io.trajectory import write_kitti, write_tum
+
+    files = {"frames": str(out / FRAMES_FILE)}
+    if len(run.indices):
+        write_tum(out / TRAJECTORY_TUM, run.timestamps, run.poses)
+        write_kitti(out / TRAJECTORY_KITTI, run.poses)
+        files.update(trajectory_tum=str(out / TRAJECTORY_TUM), trajectory_kitti=str(out / TRAJECTORY_KITTI))
+    traj = _trajectory_metrics(seq, run)
+    map_info, map_metrics = None, None
+    if mapper is not None and len(mapper):
+        map_info, map_metrics = _write_map(seq, mapper, run, out, traj)
+        files.update(map_mesh=str(out / MAP_MESH), map_points=str(out / MAP_POINTS))
+    wall = time.perf_counter() - t0
+    frames = len(run.indices)
+    summary = RunSummary(
+        out_dir=out, frames=frames, lost=run.num_lost, keyframes=len(run.keyframes),
+        tracking_fps=frames / t_track if t_track > 0 else 0.0, end_to_end_fps=frames / wall if wall > 0 else 0.0,
+        metrics=traj["metrics"] if traj else None, map_metrics=map_metrics, files=files, run=run)
+    doc = {
+        "sequence": str(seq.root), "config": cfg.to_dict(), "versions": _versions(),
+        "frames": frames, "frames_in_sequence": len(seq), "lost": run.num_lost, "lost_frames":
+        [int(i) for i, s in zip(run.indices, run.statuses) if s == "lost"], "keyframes": run.keyframes,
+        "edges": run.num_edges, "timings_s": {k: round(v, 4) for k, v in run.timings.items()},
+        "tracking_s": round(t_track, 3), "wall_s": round(wall, 3), "tracking_fps": round(summary.tracking_fps, 3),
+        "end_to_end_fps": round(summary.end_to_end_fps, 3), "metrics": summary.metrics,
+        "map": map_info, "map_metrics": map_metrics, "interrupted": state["interrupted"], "error": state["error"],
+    }
+    (out / RUN_JSON).write_text(json.dumps(doc, indent=2))
+    files["run_json"] = str(out / RUN_JSON)
+    return summary
+
+
+def _write_map(seq, mapper, run: RunResult, out: Path, traj):
+    from omnivo.mapping.tsdf import write_map
+
+    t = time.perf_counter()
+    mesh, cloud = mapper.build(dict(zip(run.indices.tolist(), run.poses)))
+    stats = write_map(mesh, cloud, out / MAP_MESH, out / MAP_POINTS)
+    info = {"keyframes_fused": len(mapper), "vertices": stats.vertices, "triangles": stats.triangles,
+            "points": stats.points, "build_s": round(time.perf_counter() - t, 3)}
+    metrics = None
+    if seq.scene_mesh_path is not None and traj is not None and stats.points:
+        from omnivo.mapping.map_eval import evaluate_map, read_scene
+
+        metrics = evaluate_map(np.asarray(cloud.points), read_scene(seq.scene_mesh_path),
+                               T_scene_map=traj["T_gt_est"]).to_dict()
+        metrics["alignment"] = "se3 (the ATE alignment of the trajectory)"
+    return info, metrics
