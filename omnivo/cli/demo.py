@@ -13,14 +13,13 @@ prints RTE / RRE / ATE, the frame rate and where the files are.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import omnivo
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
-from omnivo.errors import SequenceError
+from omnivo.errors import OmnivoError, SequenceError
 
 DEFAULT_OUT = Path("omnivo_demo_out")
 SAMPLE_SEQUENCE = Path("sequences") / "sample"
@@ -28,33 +27,25 @@ SAMPLE_SEQUENCE = Path("sequences") / "sample"
 REPORT_DIR = "report"
 """Sub-folder of the out folder with the evaluation report."""
 CALIB_FILE = "calib.yaml"
-TRAJECTORY_FILE = "trajectory.tum"
-MESH_FILE = "map_mesh.ply"
-GROUNDTRUTH_FILE = "groundtruth.tum"
 
 
 @dataclass(frozen=True)
 class DemoResult:
-    """What :func:`run_demo` did: the folders, the run, its metrics and speed.
+    """What :func:`run_demo` did.
 
-    run: the result of the odometry run (see ``omnivo.vo``); metrics: a
-    :class:`~omnivo.eval.trajectory.TrajectoryMetrics` or None without ground truth; report: the
-    :class:`~omnivo.eval.report.EvalReport` or None; fps: frames per second, end to end (reading,
-    stereo, tracking, map, writing); rrd: the .rrd written with ``--rerun save:…``, else None.
+    summary: the :class:`~omnivo.vo.run.RunSummary` of the odometry run (frames, fps, files);
+    metrics: the :class:`~omnivo.eval.trajectory.TrajectoryMetrics` of ``report``, None without
+    ground truth or when the evaluation is impossible (``evaluation_error`` says why);
+    report: the :class:`~omnivo.eval.report.EvalReport`; rrd: the file of ``--rerun save:…``.
     """
 
     sequence: Path
     out: Path
-    run: Any
-    frames: int
-    seconds: float
-    metrics: Any
-    report: Any
-    rrd: Path | None
-
-    @property
-    def fps(self) -> float:
-        return self.frames / self.seconds if self.seconds > 0 else float("nan")
+    summary: Any
+    metrics: Any = None
+    report: Any = None
+    evaluation_error: str | None = None
+    rrd: Path | None = None
 
 
 def sample_sequence_path() -> Path:
@@ -68,25 +59,36 @@ def sample_sequence_path() -> Path:
     return path
 
 
-def _run_odometry(sequence: Path, out: Path, max_frames: int | None, on_frame):
-    """The library function behind ``omnivo run``, with its defaults (the one place that calls it)."""
+def _run_odometry(sequence: Path, out: Path, max_frames: int | None, viewer):
+    """``omnivo run``'s library function with its defaults (default stereo backend and config)."""
     from omnivo.vo.run import run_sequence
 
-    return run_sequence(sequence, out, max_frames=max_frames, on_frame=on_frame)
+    def on_finish(run, files):
+        if viewer is not None:
+            viewer.log_final(run, mesh=files.get("map_mesh"))
+
+    try:
+        return run_sequence(sequence, out, max_frames=max_frames, on_frame=viewer, on_finish=on_finish)
+    finally:
+        if viewer is not None:
+            viewer.close()
 
 
-def _evaluate(sequence: Path, out: Path):
-    """(metrics, report) of the run's trajectory against the sequence's ground truth, or (None, None)."""
-    gt = sequence / GROUNDTRUTH_FILE
-    if not gt.is_file():
-        return None, None
+def _evaluate(sequence: Path, out: Path) -> tuple[Any, Any, str | None]:
+    """``omnivo eval GT EST --out OUT/report`` on the run's trajectory → (metrics, report, error)."""
     from omnivo.eval.files import evaluate_files
     from omnivo.eval.report import write_report
+    from omnivo.io.sequence import GROUNDTRUTH_FILE
+    from omnivo.vo.run import TRAJECTORY_TUM
 
-    est = out / TRAJECTORY_FILE
-    metrics = evaluate_files(gt, est)
-    report = write_report(metrics, out / REPORT_DIR, gt_name=str(gt), est_name=str(est))
-    return metrics, report
+    gt, est = sequence / GROUNDTRUTH_FILE, out / TRAJECTORY_TUM
+    if not gt.is_file():
+        return None, None, f"no ground truth ({gt} is missing)"
+    try:
+        metrics = evaluate_files(gt, est)
+    except OmnivoError as e:  # e.g. a trajectory too short or too straight to align
+        return None, None, str(e)
+    return metrics, write_report(metrics, out / REPORT_DIR, gt_name=str(gt), est_name=str(est)), None
 
 
 def run_demo(
@@ -95,7 +97,7 @@ def run_demo(
     max_frames: int | None = None,
     sequence: str | Path | None = None,
 ) -> DemoResult:
-    """Run the odometry on ``sequence`` (default: the bundled sample) into ``out``, evaluate it.
+    """Run the odometry on ``sequence`` (default: the bundled sample) into ``out`` and evaluate it.
 
     rerun: a ``--rerun`` mode (``spawn``, ``serve[:PORT]``, ``save:PATH.rrd``) or None.
     max_frames: only the first N frames.
@@ -104,41 +106,32 @@ def run_demo(
 
     sequence = Path(sequence) if sequence is not None else sample_sequence_path()
     out = Path(out)
-    seq = open_sequence(sequence)
-    viewer = attach_rerun(rerun, ground_truth=seq.gt_poses)
-    t0 = time.perf_counter()
-    try:
-        run = _run_odometry(sequence, out, max_frames, viewer)
-        seconds = time.perf_counter() - t0
-        if viewer is not None:
-            mesh = out / MESH_FILE
-            viewer.log_final(run, mesh=mesh if mesh.is_file() else None)
-    finally:
-        if viewer is not None:
-            viewer.close()
-    frames = len(seq) if max_frames is None else min(len(seq), max_frames)
-    metrics, report = _evaluate(sequence, out)
+    viewer = attach_rerun(rerun, ground_truth=open_sequence(sequence).gt_poses) if rerun else None
+    summary = _run_odometry(sequence, out, max_frames, viewer)
+    metrics, report, error = _evaluate(sequence, out)
     rrd = viewer.mode.path if viewer is not None and viewer.mode.kind == "save" else None
-    return DemoResult(sequence, out, run, frames, seconds, metrics, report, rrd)
+    return DemoResult(sequence, out, summary, metrics, report, error, rrd)
 
 
 def format_summary(result: DemoResult) -> str:
     """The lines ``omnivo demo`` prints."""
-    lines = [f"sequence {result.sequence}: {result.frames} frames in {result.seconds:.2f} s "
-             f"= {result.fps:.1f} fps end to end"]
-    if result.metrics is None:
-        lines.append("no ground truth (groundtruth.tum): no evaluation")
+    s = result.summary
+    lines = [f"{result.sequence}: {s.frames} frames ({s.lost} lost, {s.keyframes} keyframes), "
+             f"{s.tracking_fps:.1f} fps tracking, {s.end_to_end_fps:.1f} fps end to end (with map and files)"]
+    m = result.metrics
+    if m is None:
+        lines.append(f"no evaluation: {result.evaluation_error}")
     else:
-        m = result.metrics
         lines.append(
-            f"RTE {m.rte.stats.rmse:.4f} m, RRE {m.rre.stats.rmse:.3f} deg (rmse per frame pair), "
-            f"ATE {m.ate.stats.rmse:.4f} m (rmse after {m.align} alignment, {m.matched_poses} poses)"
+            f"RTE {m.rte.stats.rmse:.4f} m/frame, RRE {m.rre.stats.rmse:.4f} deg/frame, "
+            f"ATE {m.ate.stats.rmse:.4f} m  (RMSE over {m.matched_poses} poses; RPE delta 1 frame, "
+            f"ATE after {m.align} alignment)"
         )
-    lines.append(f"run outputs: {result.out}/")
+    lines.append(f"run outputs: {result.out}/ ({', '.join(sorted(Path(p).name for p in s.files.values()))})")
     if result.report is not None:
         lines.append(f"evaluation report: {result.report.report_md} (figures and metrics.json beside it)")
     if result.rrd is not None:
-        lines.append(f"rerun recording: {result.rrd} (open with: rerun {result.rrd})")
+        lines.append(f"rerun recording: {result.rrd} (open it with: rerun {result.rrd})")
     return "\n".join(lines)
 
 

@@ -218,7 +218,7 @@ def frame_view(result: Any) -> FrameView:
             top=result.top, bottom=result.bottom, disparity=stereo.disparity, depth=stereo.depth,
             uncertainty=stereo.uncertainty, valid=stereo.valid, faces=result.faces,
             matches=None if m is None else CubemapMatches(m.face, m.xy_ref, m.xy_tgt, result.match_inliers),
-            T_world_cam=result.T_world_cam, keyframe_index=result.keyframe_index,
+            T_world_cam=result.T_world_cam, T_world_cam_gt=result.T_world_cam_gt, keyframe_index=result.keyframe_index,
             keyframe_points=transform_points(result.keyframe_T_world_cam, points_kf),
             keyframe_colors=colormaps.colorize_depth(np.linalg.norm(points_kf, axis=1)),
         )

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
-from pathlib import Path
+import shutil
 
 import numpy as np
 import pytest
@@ -12,7 +14,8 @@ from omnivo.cli import demo
 from omnivo.cli.main import main
 from omnivo.errors import SequenceError
 
-SAMPLE_FRAMES = 3
+FRAMES = 3
+SEED = 1
 
 
 def test_sample_sequence_found():
@@ -37,52 +40,83 @@ def test_bad_rerun_mode_fails_before_running(tmp_path, capsys):
 
 
 @pytest.fixture(scope="module")
-def demo_run(tmp_path_factory):
-    """The demo on the bundled sample, first 3 frames, with a saved rerun recording."""
-    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there yet")
+def tiny_sequence(tmp_path_factory):
+    """A 3-frame rendered indoor sequence at the default 512 × 256 (the synthetic world, ~3 s)."""
+    synth = pytest.importorskip("omnivo.synth.sequence")
+    root = tmp_path_factory.mktemp("seq") / "tiny"
+    synth.generate_sequence(root, synth.SequenceConfig(frames=FRAMES, seed=SEED, extras=False))
+    return root
+
+
+@pytest.fixture(scope="module")
+def demo_run(tiny_sequence, tmp_path_factory):
+    """``omnivo demo`` on the tiny sequence with a saved rerun recording → (status, out, rrd, stdout)."""
+    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there")
     out = tmp_path_factory.mktemp("demo") / "out"
     rrd = out / "live.rrd"
-    status = main(["demo", "--out", str(out), "--max-frames", str(SAMPLE_FRAMES), "--rerun", f"save:{rrd}"])
-    return status, out, rrd
+    argv = ["demo", "--sequence", str(tiny_sequence), "--out", str(out), "--rerun", f"save:{rrd}"]
+    with contextlib.redirect_stdout(io.StringIO()) as stdout:
+        status = main(argv)
+    return status, out, rrd, stdout.getvalue()
 
 
 class TestDemoRun:
-    def test_status_and_out_folder(self, demo_run):
-        status, out, _ = demo_run
+    def test_status_and_run_outputs(self, demo_run):
+        status, out, _, _ = demo_run
         assert status == 0
-        for name in ("trajectory.tum", "frames.jsonl", "run.json"):
+        for name in ("trajectory.tum", "trajectory_kitti.txt", "frames.jsonl", "run.json"):
             assert (out / name).is_file(), name
-        lines = (out / "frames.jsonl").read_text().splitlines()
-        assert len(lines) == SAMPLE_FRAMES
-        assert len(np.loadtxt(out / "trajectory.tum", ndmin=2)) == SAMPLE_FRAMES
+        assert len((out / "frames.jsonl").read_text().splitlines()) == FRAMES
+        assert len(np.loadtxt(out / "trajectory.tum", ndmin=2)) == FRAMES
 
-    def test_report(self, demo_run):
-        _, out, _ = demo_run
+    def test_report_matches_run_json(self, demo_run):
+        _, out, _, _ = demo_run
         report = out / demo.REPORT_DIR
         metrics = json.loads((report / "metrics.json").read_text())
+        run_metrics = json.loads((out / "run.json").read_text())["metrics"]
         for key in ("rte_m", "rre_deg", "ate_m"):
-            assert np.isfinite(metrics[key]["rmse"])
-        assert metrics["matched_poses"] == SAMPLE_FRAMES
+            assert metrics[key]["rmse"] == pytest.approx(run_metrics[key]["rmse"], rel=1e-9, abs=1e-12)
+        assert metrics["matched_poses"] == FRAMES
         assert (report / "report.md").is_file()
-        assert len(list(report.glob("*.png"))) >= 4
+        assert {p.name for p in report.glob("*.png")} >= {"trajectory_top.png", "relative_errors.png"}
 
-    def test_rrd_has_every_frame(self, demo_run):
-        _, _, rrd = demo_run
+    def test_printed_summary(self, demo_run):
+        _, out, rrd, stdout = demo_run
+        metrics = json.loads((out / demo.REPORT_DIR / "metrics.json").read_text())
+        run_json = json.loads((out / "run.json").read_text())
+        assert f"{FRAMES} frames" in stdout
+        assert f"{run_json['tracking_fps']:.1f} fps tracking" in stdout
+        assert f"RTE {metrics['rte_m']['rmse']:.4f} m/frame" in stdout
+        assert f"RRE {metrics['rre_deg']['rmse']:.4f} deg/frame" in stdout
+        assert f"ATE {metrics['ate_m']['rmse']:.4f} m" in stdout
+        assert str(out / demo.REPORT_DIR / "report.md") in stdout and str(rrd) in stdout
+
+    def test_rrd_has_every_frame_and_the_final_trajectory(self, demo_run):
+        _, out, rrd, _ = demo_run
         from rerun.chunk import RrdReader
 
-        frames = set()
+        frames, strips = set(), []
         for chunk in RrdReader(rrd).stream():
+            batch = chunk.to_record_batch()
             if chunk.entity_path == "/images/bottom":
-                frames.update(chunk.to_record_batch().column("frame").to_pylist())
-        assert frames == set(range(SAMPLE_FRAMES))
+                frames.update(batch.column("frame").to_pylist())
+            if chunk.entity_path == "/world/trajectory/estimate":
+                strips += list(zip(batch.column("frame").to_pylist(), batch.column("LineStrips3D:strips").to_pylist()))
+        assert frames == set(range(FRAMES))
+        optimised = np.loadtxt(out / "trajectory.tum", ndmin=2)[:, 1:4]
+        last = [np.array(strip[0]) for frame, strip in strips if frame == FRAMES - 1]
+        assert len(last) == 2  # the live estimate of the last frame, then the optimised trajectory
+        assert any(s.shape == optimised.shape and np.allclose(s, optimised, atol=1e-6) for s in last)
 
 
-def test_summary_lines(demo_run, capsys):
-    """What the command prints, on the real result of the demo (re-run through run_demo)."""
-    _, out, _ = demo_run
-    result = demo.run_demo(out.parent / "again", max_frames=SAMPLE_FRAMES)
-    text = demo.format_summary(result)
-    assert f"{SAMPLE_FRAMES} frames" in text and "fps end to end" in text
-    assert f"RTE {result.metrics.rte.stats.rmse:.4f} m" in text
-    assert str(Path(result.report.report_md)) in text
-    assert result.rrd is None
+def test_no_ground_truth_no_report(tiny_sequence, tmp_path):
+    """Without groundtruth.tum: the run outputs and a line saying why there is no evaluation."""
+    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there")
+    seq = tmp_path / "nogt"
+    shutil.copytree(tiny_sequence, seq, ignore=shutil.ignore_patterns("groundtruth.tum", "depth", "scene.ply"))
+    result = demo.run_demo(tmp_path / "out", max_frames=2, sequence=seq)
+    assert result.metrics is None and result.report is None
+    assert "groundtruth.tum" in result.evaluation_error
+    assert not (tmp_path / "out" / demo.REPORT_DIR).exists()
+    assert "no evaluation: no ground truth" in demo.format_summary(result)
+    assert result.summary.frames == 2

@@ -305,7 +305,7 @@ class TestFrameResultAdapter:
         T_world_kf = make_pose(np.eye(3), np.array([1.0, 0.0, 0.0]))
         return odometry.FrameResult(
             index=3, name="000003", timestamp=0.3, status=odometry.STATUS_LOST, is_keyframe=False, keyframe_index=1,
-            T_world_cam=np.eye(4), top=np.zeros((H, W, 3), np.uint8), bottom=np.zeros((H, W, 3), np.uint8),
+            T_world_cam=np.eye(4), T_world_cam_gt=T_world_kf, top=np.zeros((H, W, 3), np.uint8), bottom=np.zeros((H, W, 3), np.uint8),
             stereo=stereo, faces=np.zeros((6, FACE, FACE), np.uint8), keyframe_faces=np.zeros((6, FACE, FACE), np.uint8),
             matches=matches, match_inliers=np.arange(m) < 6, keyframe_T_world_cam=T_world_kf,
             keyframe_points=np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 4.0]]),
@@ -317,6 +317,7 @@ class TestFrameResultAdapter:
         assert (view.index, view.timestamp, view.status, view.keyframe_index) == (3, 0.3, rv.LOST_STATUS, 1)
         assert (view.num_matches, view.num_inliers, view.note) == (10, 6, result.reason)
         assert view.depth is result.stereo.depth and view.faces is result.faces
+        assert view.T_world_cam_gt is result.T_world_cam_gt
         np.testing.assert_array_equal(view.matches.xy_cur, result.matches.xy_tgt)
         np.testing.assert_array_equal(view.matches.inlier, result.match_inliers)
         np.testing.assert_allclose(view.keyframe_points, [[1.0, 0.0, 1.0], [1.0, 0.0, 4.0]])  # world frame
