@@ -109,5 +109,6 @@ def run_bench(args) -> int:
                         seed=args.seed, results=args.output)
     load = " ".join(f"{x:.2f}" for x in res.load_average_before)
     print(f"{res.pairs_per_second:.2f} pairs/s at {w}x{h} ({res.pairs} pairs, {res.workers} workers, "
-          f"{res.cpu_count} CPUs, load average before {load}); written to {args.output}")
+          f"{res.cpu_count} CPUs, load average before {load}); {res.cpu_seconds_per_pair:.3f} CPU s per pair "
+          f"= {res.idle_pairs_per_second:.2f} pairs/s on {res.workers} idle cores; written to {args.output}")
     return 0

@@ -26,6 +26,11 @@ class BenchResult:
     layout: str
     seconds: float
     pairs_per_second: float
+    """Measured: pairs / wall time of the whole run (worker start-up included)."""
+    cpu_seconds_per_pair: float
+    """CPU time one pair took in a worker (scene share, rendering, writing)."""
+    idle_pairs_per_second: float
+    """workers / cpu_seconds_per_pair: the rate on that many otherwise idle cores."""
     cpu_count: int
     load_average_before: tuple[float, float, float]
     load_average_after: tuple[float, float, float]
@@ -41,6 +46,8 @@ def run_benchmark(count: int = 24, workers: int = 2, width: int = 512, height: i
         res = generate_pairs(Path(tmp) / "pairs", cfg, workers=workers)
     out = BenchResult(pairs=count, workers=workers, width=width, height=height, layout=layout,
                       seconds=round(res.seconds, 3), pairs_per_second=round(res.pairs_per_second, 3),
+                      cpu_seconds_per_pair=round(res.cpu_seconds_per_pair, 4),
+                      idle_pairs_per_second=round(workers / res.cpu_seconds_per_pair, 3),
                       cpu_count=os.cpu_count() or 1, load_average_before=before, load_average_after=os.getloadavg(),
                       python=platform.python_version())
     if results is not None:

@@ -13,15 +13,18 @@ from .scenes import Light, Region, Scene, SceneBuilder, warm_white
 from .shapes import Mesh, box, primitive, random_shape, subdivide
 from .sky import make_sky
 
-REGION_RADIUS = (4.0, 12.0)
+REGION_RADIUS = (3.0, 9.0)
 """Half size (m) of the cube that holds the objects."""
-OBJECT_COUNT = (30, 120)
+DENSITY = (0.03, 0.12)
+"""Objects per cubic metre of the cube."""
+OBJECT_COUNT = (40, 250)
+"""Clamp of the object count."""
 OBJECT_SIZE = (0.15, 3.0)
 """Object sizes (m), drawn log-uniformly."""
 CLEAR_RADIUS = 1.0
 """Objects stay out of this ball around the origin."""
 BACKGROUNDS = ("sphere", "plane", "sky")
-BACKGROUND_P = (0.5, 0.25, 0.25)
+BACKGROUND_P = (0.55, 0.25, 0.2)
 
 
 def _inward(mesh: Mesh) -> Mesh:
@@ -50,7 +53,8 @@ def chaotic_scene(rng: np.random.Generator) -> Scene:
     """A random chaotic scene (see module doc)."""
     sb = SceneBuilder(rng)
     half = rng.uniform(*REGION_RADIUS)
-    for _ in range(int(rng.integers(*OBJECT_COUNT))):
+    count = int(np.clip(rng.uniform(*DENSITY) * (2 * half) ** 3, *OBJECT_COUNT))
+    for _ in range(count):
         size = float(np.exp(rng.uniform(*np.log(OBJECT_SIZE))))
         centre = rng.uniform(-half, half, 3)
         if np.linalg.norm(centre) < CLEAR_RADIUS + size / 2:

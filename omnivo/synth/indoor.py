@@ -27,6 +27,7 @@ WINDOW_PROBABILITY = 0.4
 PLAIN_WALL_PROBABILITY = 0.65
 """Chance that the main wall material is a low-texture (plain) one."""
 ACCENT_WALL_PROBABILITY = 0.25
+WHITE_CEILING_PROBABILITY = 0.7
 WALL_THICKNESS = (0.1, 0.2)
 CEILING_HEIGHT = (2.5, 3.2)
 CAMERA_MARGIN = 0.3
@@ -173,6 +174,15 @@ def _wall_material(sb: SceneBuilder, rng, plain: bool) -> int:
     return sb.material("wall")
 
 
+def _ceiling_material(sb: SceneBuilder, rng) -> int:
+    """Mostly white, sometimes another plain or any wall material."""
+    r = rng.random()
+    if r < WHITE_CEILING_PROBABILITY:
+        sb.materials.append(make_material(rng, "plain_white", "ceiling"))
+        return len(sb.materials) - 1
+    return _wall_material(sb, rng, r < 0.9)
+
+
 def _exterior_walls(foot: Rect, thick: float) -> list[Wall]:
     h = thick / 2
     return [Wall("x", foot.z0 - h, foot.x0 - thick, foot.x1 + thick, True),
@@ -263,7 +273,7 @@ def indoor_scene(rng: np.random.Generator) -> Scene:
         sb.add(box((room.x1 - room.x0, FLOOR_SKIN, room.z1 - room.z0),
                    ((room.x0 + room.x1) / 2, FLOOR_SKIN / 2, (room.z0 + room.z1) / 2)), sb.material("floor"))
     sb.add(box((floor_rect[0], 0.2, floor_rect[1]), (centre[0], FLOOR_SKIN + 0.1, centre[1])), sb.material("floor"))
-    ceiling = _wall_material(sb, rng, rng.random() < 0.85)
+    ceiling = _ceiling_material(sb, rng)
     sb.add(box((floor_rect[0], 0.2, floor_rect[1]), (centre[0], -height - 0.1, centre[1])), ceiling)
     has_windows = any(w.exterior and w.openings for w in walls)
     if has_windows:

@@ -19,14 +19,13 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .patterns import PATTERNS, feature_size
-from .vec import apply3
 
 SRGB_GAMMA = 2.2
 """Display gamma used to turn palette colours (display space) into linear albedo."""
 PLANE_PATTERNS = frozenset({"bricks", "tiles", "planks"})
 """Patterns that read two axes of a wall or floor plane (see ``patterns``)."""
 HORIZONTAL_USES = frozenset({"floor", "ceiling", "ground"})
-AVERAGE_OUT = (0.25, 1.0)
+AVERAGE_OUT = (0.15, 0.8)
 """Pixel footprint / feature size over which a pattern fades to its mean (anti-aliasing)."""
 MEAN_PROBE_POINTS = 512
 MEAN_PROBE_SEED = 0x3EA9
@@ -121,7 +120,7 @@ FAMILIES: dict[str, Family] = {
                           contrast=(0.6, 1.0)), "upright"),
     "concrete": Family("fbm", (GREY, lighter(1.1, 1.3)), (0.15, 0.6), FLOORS | WALLS | GROUND | _uses("building"),
                        _P(contrast=(0.15, 0.3), detail=(1.0, 1.6))),
-    "asphalt": Family("speckle", (DARK, lighter(1.5, 2.5)), (0.1, 0.3), GROUND,
+    "asphalt": Family("speckle", (((0.0, 1.0), (0.0, 0.1), (0.15, 0.3)), lighter(1.4, 2.0)), (0.1, 0.3), GROUND,
                       _P(contrast=(0.5, 1.0), spot_freq=(2.0, 4.0), threshold=(1.0, 1.6))),
     "cobblestone": Family("cells", (GREY, BROWN, darker(0.4, 0.6)), (0.08, 0.2), GROUND,
                           _P(irregularity=(0.15, 0.35), levels=0, grout=(0.04, 0.08))),
@@ -134,10 +133,10 @@ FAMILIES: dict[str, Family] = {
     "terrazzo": Family("speckle", (WHITE, ANY), (0.05, 0.15), FLOORS,
                        _P(contrast=(0.2, 0.5), spot_freq=(1.5, 3.0), threshold=(0.8, 1.3))),
     # natural materials
-    "wood_grain": Family("rings", (WOOD, darker(0.55, 0.75)), (0.03, 0.12), OBJ | FLOORS,
-                         _P(freq=(1.0, 3.0), turbulence=(0.5, 2.0), sharpness=(1.0, 3.0)), aniso=(1.0, 4.0)),
+    "wood_grain": Family("rings", (WOOD, darker(0.55, 0.75)), (0.05, 0.2), OBJ | FLOORS,
+                         _P(freq=(0.5, 1.5), turbulence=(0.5, 2.0), sharpness=(1.0, 3.0)), aniso=(1.0, 4.0)),
     "marble": Family("waves", (WHITE, darker(0.85, 0.95), GREY), (0.1, 0.4), FLOORS | OBJ | _uses("wall"),
-                     _P(freq=(0.3, 0.8), turbulence=(2.0, 5.0), sharpness=(1.0, 2.0))),
+                     _P(freq=(0.5, 1.0), turbulence=(0.6, 1.5), sharpness=(1.0, 2.0), detail=0.3)),
     "granite": Family("speckle", (GREY, ((0.0, 0.1), (0.1, 0.4), (0.5, 0.8))), (0.05, 0.15), OBJ | FLOORS,
                       _P(contrast=(0.5, 1.0), spot_freq=(1.5, 3.0), threshold=(0.5, 1.0))),
     "sandstone": Family("waves", (SAND, darker(0.7, 0.9)), (0.2, 0.8), _uses("building", "wall", "object"),
@@ -145,7 +144,7 @@ FAMILIES: dict[str, Family] = {
     "grass": Family("fbm", (GREEN, darker(0.5, 0.7)), (0.05, 0.25), GROUND, _P(contrast=(0.25, 0.45),
                     detail=(1.2, 2.0))),
     "dirt": Family("fbm", (BROWN, lighter(1.2, 1.6)), (0.1, 0.4), GROUND, _P(contrast=(0.25, 0.4))),
-    "gravel": Family("cells", (GREY, BROWN, lighter(1.3, 1.6)), (0.02, 0.06), GROUND,
+    "gravel": Family("cells", (GREY, BROWN, lighter(1.3, 1.6)), (0.04, 0.12), GROUND,
                      _P(irregularity=(0.3, 0.5), levels=0, grout=0.0)),
     "sand": Family("fbm", (SAND, lighter(1.05, 1.2)), (0.2, 0.8), GROUND, _P(contrast=(0.1, 0.25))),
     "moss": Family("turbulence", (((0.22, 0.3), (0.5, 0.8), (0.15, 0.4)), lighter(1.3, 1.8)), (0.1, 0.4),
@@ -161,16 +160,16 @@ FAMILIES: dict[str, Family] = {
     "ice": Family("ridged", (((0.5, 0.6), (0.05, 0.2), (0.8, 0.95)), darker(0.7, 0.85)), (0.2, 0.8), OBJ,
                   _P(width=(0.05, 0.15))),
     # fabrics and man-made finishes
-    "carpet": Family("fbm", (ANY, darker(0.7, 0.85)), (0.02, 0.08), FLOORS, _P(contrast=(0.2, 0.4),
+    "carpet": Family("fbm", (ANY, darker(0.7, 0.85)), (0.04, 0.12), FLOORS, _P(contrast=(0.2, 0.4),
                      detail=(1.5, 2.0))),
-    "fabric_weave": Family("weave", (ANY, darker(0.6, 0.8)), (0.005, 0.02), OBJ, _P(freq=1.0,
+    "fabric_weave": Family("weave", (ANY, darker(0.6, 0.8)), (0.01, 0.04), OBJ, _P(freq=1.0,
                            contrast=(0.3, 0.6))),
     "plaid": Family("plaid", (ANY, ANY, darker(0.3, 0.5)), (0.05, 0.2), OBJ, _P(freq=1.0, sharpness=(2.0, 5.0))),
-    "leather": Family("ridged", (BROWN, darker(0.6, 0.8)), (0.01, 0.04), OBJ, _P(width=(0.05, 0.15))),
+    "leather": Family("ridged", (BROWN, darker(0.6, 0.8)), (0.03, 0.08), OBJ, _P(width=(0.05, 0.15))),
     "brushed_metal": Family("fbm", (GREY, lighter(1.1, 1.3)), (0.03, 0.1), OBJ, _P(contrast=(0.1, 0.25),
                             detail=(1.0, 2.0)), aniso=(8.0, 20.0)),
     "painted_metal": Family("ridged", (ANY, GREY), (0.2, 0.6), OBJ | _uses("building"), _P(width=(0.02, 0.06))),
-    "cork": Family("speckle", (SAND, darker(0.5, 0.7)), (0.01, 0.03), OBJ | _uses("wall"),
+    "cork": Family("speckle", (SAND, darker(0.5, 0.7)), (0.03, 0.08), OBJ | _uses("wall"),
                    _P(contrast=(0.5, 1.0), spot_freq=(1.0, 2.0), threshold=(0.3, 0.8))),
     "camouflage": Family("cells", (GREEN, BROWN, DARK), (0.3, 1.0), OBJ, _P(irregularity=(0.5, 0.8),
                          levels=(3, 4), grout=0.0)),
@@ -182,7 +181,7 @@ FAMILIES: dict[str, Family] = {
     "checker3d": Family("checker", (ANY, ANY), (0.1, 0.6), OBJ),
     "stripes3d": Family("waves", (ANY, ANY), (0.05, 0.4), OBJ, _P(freq=1.0, turbulence=(0.0, 0.5),
                         sharpness=(2.0, 6.0))),
-    "rainbow": Family("waves", (ANY, ANY, ANY, ANY), (0.3, 1.5), OBJ, _P(freq=0.25, turbulence=(0.0, 1.0),
+    "rainbow": Family("waves", (ANY, ANY, ANY, ANY), (0.1, 0.5), OBJ, _P(freq=0.25, turbulence=(0.0, 1.0),
                       sharpness=1.0)),
     "noise_color": Family("fbm", (ANY, ANY, ANY), (0.1, 0.8), OBJ | _uses("wall"), _P(contrast=(0.3, 0.5))),
     "polka": Family("dots", (ANY, ANY), (0.05, 0.3), OBJ, _P(radius=(0.15, 0.4), stagger=(0.0, 1.0))),
@@ -270,12 +269,12 @@ def make_material(rng: np.random.Generator, family: str, use: str = "object") ->
 @lru_cache(maxsize=1)
 def _mean_probe() -> np.ndarray:
     """Fixed probe points (feature units) for pattern means (independent of any scene seed)."""
-    return np.random.default_rng(MEAN_PROBE_SEED).uniform(0, 64, (MEAN_PROBE_POINTS, 3)).astype(np.float32)
+    return np.random.default_rng(MEAN_PROBE_SEED).uniform(0, 64, (3, MEAN_PROBE_POINTS)).astype(np.float32)
 
 
 def _pattern_mean(pattern: str, params: Mapping[str, float]) -> float:
     p = _mean_probe()
-    return float(np.mean(PATTERNS[pattern](p, np.zeros(p.shape[0], np.float32), params)))
+    return float(np.mean(PATTERNS[pattern](p, np.zeros(p.shape[1], np.float32), params)))
 
 
 def families_for(use: str) -> list[str]:
@@ -292,36 +291,43 @@ def random_material(rng: np.random.Generator, use: str) -> Material:
 
 
 def map_palette(t: np.ndarray, colors: np.ndarray) -> np.ndarray:
-    """t (N,) in [0, 1] → colours (N, 3) by piecewise-linear interpolation of the K palette entries."""
+    """t (N,) in [0, 1] → float32 colours (N, 3) by piecewise-linear interpolation of the K entries.
+
+    A one-colour palette is modulated by ±20 % around t = 0.5.
+    """
     k = colors.shape[0]
+    t = np.clip(np.asarray(t, dtype=np.float32), 0.0, 1.0)
     if k == 1:
-        return np.broadcast_to(colors[0], (t.shape[0], 3)) * (0.8 + 0.4 * t[:, None])
-    x = np.clip(t, 0.0, 1.0) * (k - 1)
-    i = np.minimum(x.astype(np.int64), k - 2)
-    w = (x - i)[:, None]
+        return colors[0][None, :] * (np.float32(0.8) + np.float32(0.4) * t[:, None])
+    x = t * np.float32(k - 1)
+    i = np.minimum(x.astype(np.int32), k - 2)
+    w = (x - i.astype(np.float32))[:, None]
     return colors[i] * (1 - w) + colors[i + 1] * w
 
 
 def evaluate(material: Material, points: np.ndarray, footprint: np.ndarray) -> np.ndarray:
-    """Albedo (N, 3) of one material at world points (N, 3) with pixel footprints (N,) in metres."""
-    p = apply3(np.asarray(points, dtype=np.float32) - material.offset, material.A)
+    """Albedo (N, 3) of one material at world points (3, N) with pixel footprints (N,) in metres."""
+    A, o = material.A, material.offset
+    x, y, z = points[0] - o[0], points[1] - o[1], points[2] - o[2]
+    p = np.stack([A[i, 0] * x + A[i, 1] * y + A[i, 2] * z for i in range(3)], axis=0)
     fw = np.asarray(footprint, dtype=np.float32) * np.float32(material.units_per_metre)
     t = np.asarray(PATTERNS[FAMILIES[material.family].pattern](p, fw, material.params), dtype=np.float32)
     lo, hi = AVERAGE_OUT
     fade = np.clip((fw / np.float32(material.feature) - lo) / (hi - lo), 0.0, 1.0)
-    t = t + (np.float32(material.t_mean) - t) * fade
+    t = t * (1 - fade) + np.float32(material.t_mean) * fade
     return map_palette(t, material.colors)
 
 
 def albedo(materials: Sequence[Material], material_ids: np.ndarray, points: np.ndarray,
            footprint: np.ndarray) -> np.ndarray:
     """Albedo (N, 3) float32 of hit points (N, 3) with material indices (N,) and footprints (N,)."""
-    out = np.zeros((material_ids.shape[0], 3), dtype=np.float32)
+    out = np.empty((material_ids.shape[0], 3), dtype=np.float32)
+    pts = np.ascontiguousarray(np.asarray(points, dtype=np.float32).T)
     order = np.argsort(material_ids, kind="stable")
     ids_sorted = material_ids[order]
     starts = np.flatnonzero(np.r_[True, ids_sorted[1:] != ids_sorted[:-1]])
     ends = np.r_[starts[1:], ids_sorted.shape[0]]
     for s, e in zip(starts, ends):
         idx = order[s:e]
-        out[idx] = evaluate(materials[int(ids_sorted[s])], points[idx], footprint[idx])
+        out[idx] = evaluate(materials[int(ids_sorted[s])], pts[:, idx], footprint[idx])
     return out

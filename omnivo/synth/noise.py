@@ -2,7 +2,7 @@
 
 Noise is looked up in small periodic volumes made once by spectral synthesis (filtered white
 noise, fixed seed), so a lookup is one vectorised trilinear interpolation: fast enough to texture
-every pixel of a 512×256 pair in a few milliseconds.  Coordinates are in *feature units*: the
+every pixel of a 512×256 pair in a few milliseconds.  Points are (3, N) arrays (one contiguous row per axis: fast); coordinates are in *feature units*: the
 ``low`` band has features of about one unit, the ``high`` band about a quarter unit.
 ``fbm(p, filter_width)`` fades the high band out where a pixel covers more than a fraction of its
 features (anti-aliasing by band-limiting).
@@ -51,7 +51,7 @@ def _spectral_volume(rng: np.random.Generator, band: tuple[float, float]) -> np.
                 + np.fft.rfftfreq(n, 1.0 / n)[None, None, :] ** 2)
     in_band = (k >= band[0]) & (k <= band[1])
     amp = np.where(in_band, np.maximum(k, 1.0) ** -SPECTRAL_SLOPE, 0.0)
-    vol = np.fft.irfftn(spectrum * amp, s=(n, n, n))
+    vol = np.fft.irfftn(spectrum * amp, s=(n, n, n), axes=(0, 1, 2))
     vol = (vol - vol.mean()) / vol.std()
     return vol.astype(np.float32).ravel()
 
@@ -65,21 +65,22 @@ def volumes() -> NoiseVolumes:
 
 
 def lookup(volume: np.ndarray, points: np.ndarray) -> np.ndarray:
-    """Trilinear periodic lookup.  volume: flat (VOLUME_SIZE³,); points: (N, 3) feature units → (N,)."""
+    """Trilinear periodic lookup.  volume: flat (VOLUME_SIZE³,); points: (3, N) feature units → (N,)."""
     n = VOLUME_SIZE
     q = np.asarray(points, dtype=np.float32) * np.float32(n / UNITS_PER_PERIOD)
     f = np.floor(q)
     w = q - f
     i0 = f.astype(np.int32) & (n - 1)
     i1 = (i0 + 1) & (n - 1)
-    x0, x1 = i0[:, 0] * (n * n), i1[:, 0] * (n * n)
-    y0, y1 = i0[:, 1] * n, i1[:, 1] * n
-    z0, z1 = i0[:, 2], i1[:, 2]
-    wx, wy, wz = w[:, 0], w[:, 1], w[:, 2]
+    x0, x1 = i0[0] * (n * n), i1[0] * (n * n)
+    y0, y1 = i0[1] * n, i1[1] * n
+    z0, z1 = i0[2], i1[2]
+    wx, wy, wz = w[0], w[1], w[2]
 
     def edge(xo, yo):
-        a = volume[xo + yo + z0]
-        return a + (volume[xo + yo + z1] - a) * wz
+        base = xo + yo
+        a = volume[base + z0]
+        return a + (volume[base + z1] - a) * wz
 
     e00, e01, e10, e11 = edge(x0, y0), edge(x0, y1), edge(x1, y0), edge(x1, y1)
     c0 = e00 + (e01 - e00) * wy
@@ -94,7 +95,7 @@ def high_band_weight(filter_width: np.ndarray) -> np.ndarray:
 
 
 def fbm(points: np.ndarray, filter_width: np.ndarray, detail: float = 1.0) -> np.ndarray:
-    """Fractal noise (N,) ≈ zero mean, std ≈ 1, at points (N, 3) feature units.
+    """Fractal noise (N,) ≈ zero mean, std ≈ 1, at points (3, N) feature units.
 
     ``detail`` scales the high band; the band fades out where ``filter_width`` (N,) is large.
     """
@@ -103,7 +104,7 @@ def fbm(points: np.ndarray, filter_width: np.ndarray, detail: float = 1.0) -> np
     weight = high_band_weight(filter_width) * np.float32(HIGH_BAND_GAIN * detail)
     active = weight > 0
     if np.any(active):
-        out[active] += weight[active] * lookup(v.high, points[active])
+        out[active] += weight[active] * lookup(v.high, points[:, active])
     return out
 
 
@@ -113,17 +114,17 @@ def smooth(points: np.ndarray) -> np.ndarray:
 
 
 def warp(points: np.ndarray, amount: float) -> np.ndarray:
-    """Domain warp: points (N, 3) displaced by ``amount`` × a smooth vector noise field."""
+    """Domain warp: points (3, N) displaced by ``amount`` × a smooth vector noise field → (3, N)."""
     v = volumes().warp
     p = np.asarray(points, dtype=np.float32)
-    d = np.stack([lookup(v, p), lookup(v, p + np.float32(2.7)), lookup(v, p + np.float32(5.3))], axis=-1)
+    d = np.stack([lookup(v, p), lookup(v, p + np.float32(2.7)), lookup(v, p + np.float32(5.3))], axis=0)
     return p + np.float32(amount) * d
 
 
 def cell_hash(cells: np.ndarray, salt: int = 0) -> np.ndarray:
-    """Integer lattice cells (N, 3) → pseudo-random values (N,) uniform in [0, 1)."""
+    """Integer lattice cells (3, N) → pseudo-random values (N,) uniform in [0, 1)."""
     c = np.asarray(cells, dtype=np.int64)
-    h = (c[:, 0] * _HASH_PRIMES[0]) ^ (c[:, 1] * _HASH_PRIMES[1]) ^ (c[:, 2] * _HASH_PRIMES[2])
+    h = (c[0] * _HASH_PRIMES[0]) ^ (c[1] * _HASH_PRIMES[1]) ^ (c[2] * _HASH_PRIMES[2])
     h = h ^ np.int64(salt * 2654435761)
     h = (h ^ (h >> 13)) * np.int64(1274126177)
     h = h ^ (h >> 16)

@@ -27,6 +27,8 @@ from .workers import run_ordered
 SCENE_STREAM = 1
 PAIR_STREAM = 2
 MAX_SCENE_ATTEMPTS = 20
+MIN_SIZE = 8
+"""Smallest ERP height and width (px)."""
 
 
 @dataclass(frozen=True)
@@ -44,12 +46,14 @@ class PairsConfig:
 
 @dataclass(frozen=True)
 class PairsResult:
-    """What ``generate_pairs`` made: folder, pair count, wall time and pairs per second, scene kinds."""
+    """What ``generate_pairs`` made: folder, pair count, wall time and pairs per second, the CPU time
+    a pair took in its (single-threaded) renderer, scene kinds."""
 
     root: Path
     count: int
     seconds: float
     pairs_per_second: float
+    cpu_seconds_per_pair: float
     kinds: dict[str, int]
 
 
@@ -66,12 +70,10 @@ def check_config(cfg: PairsConfig, workers: int) -> None:
     check_size(cfg.render.width, cfg.render.height, cfg.render.fov_deg)
 
 
-MIN_HEIGHT = 8
-
-
 def check_size(width: int, height: int, fov_deg=None) -> None:
-    if height < MIN_HEIGHT or width < MIN_HEIGHT:
-        raise InputError(f"--size {width}x{height}: width and height must be ≥ {MIN_HEIGHT}")
+    """InputError for an ERP size that is too small or not 2:1 for a full sphere."""
+    if height < MIN_SIZE or width < MIN_SIZE:
+        raise InputError(f"--size {width}x{height}: width and height must be ≥ {MIN_SIZE}")
     if fov_deg is None and width != 2 * height:
         raise InputError(f"--size {width}x{height}: a full-sphere ERP must be twice as wide as high")
 
@@ -110,12 +112,14 @@ class _Task:
     scene_index: int
 
 
-def _write_scene(task: _Task) -> list[tuple[int, str, float, float]]:
-    out = []
+def _write_scene(task: _Task) -> tuple[list[str], float]:
+    """Worker: render and write one scene's pairs → (their scene kinds, CPU seconds used)."""
+    cpu = time.process_time()
+    kinds = []
     for i, sample in render_scene_pairs(task.cfg, task.scene_index):
         write_pair(task.root, i, sample)
-        out.append((i, sample.meta["scene_kind"], float(sample.valid.mean()), float(sample.visible.mean())))
-    return out
+        kinds.append(sample.meta["scene_kind"])
+    return kinds, time.process_time() - cpu
 
 
 def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwrite: bool = False) -> PairsResult:
@@ -128,11 +132,14 @@ def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwri
     tasks = [_Task(cfg, str(root), s) for s in range(n_scenes)]
     t0 = time.perf_counter()
     kinds: Counter = Counter()
-    for rows in run_ordered(_write_scene, tasks, workers, "synth pairs", total=cfg.count, weight=len):
-        kinds.update(kind for _, kind, _, _ in rows)
+    cpu = 0.0
+    for scene_kinds, scene_cpu in run_ordered(_write_scene, tasks, workers, "synth pairs", total=cfg.count,
+                                              weight=lambda r: len(r[0])):
+        kinds.update(scene_kinds)
+        cpu += scene_cpu
     seconds = time.perf_counter() - t0
     settings = dataclasses.asdict(dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=0)))
     write_pairs_index(root, cfg.count, cfg.render.width, cfg.render.height, cfg.render.fov_deg,
                       {"tool": "omnivo synth pairs", "settings": settings})
     return PairsResult(root=root, count=cfg.count, seconds=seconds, pairs_per_second=cfg.count / seconds,
-                       kinds=dict(sorted(kinds.items())))
+                       cpu_seconds_per_pair=cpu / cfg.count, kinds=dict(sorted(kinds.items())))

@@ -1,6 +1,6 @@
 """Procedural solid patterns: scalar fields t ∈ [0, 1] of 3D texture coordinates.
 
-Every pattern has the signature ``pattern(p, fw, prm) -> t`` with p: (N, 3) texture coordinates
+Every pattern has the signature ``pattern(p, fw, prm) -> t`` with p: (3, N) texture coordinates
 in feature units, fw: (N,) the pixel footprint in the same units (for anti-aliasing: detail
 finer than a pixel fades to its mean), prm: the material's parameters (a mapping of floats).
 Texture coordinates are view-independent (a function of the 3D hit point only), so the two
@@ -45,8 +45,8 @@ def _wave(x: np.ndarray, fw_cycles: np.ndarray, sharpness: float) -> np.ndarray:
 
 def _plane_coords(p: np.ndarray, plane: float) -> tuple[np.ndarray, np.ndarray]:
     if plane < 0.5:
-        return p[:, 0] + p[:, 2], p[:, 1]
-    return p[:, 0], p[:, 2]
+        return p[0] + p[2], p[1]
+    return p[0], p[2]
 
 
 def plain(p, fw, prm):
@@ -89,7 +89,7 @@ def _grid(u, v, fw, prm, stagger: float):
     fu, fv = uu - col, v / ch - row
     dist = np.minimum(np.minimum(fu, 1 - fu) * cw, np.minimum(fv, 1 - fv) * ch)
     grout = _edge(prm["grout"] - dist, fw)
-    cells = np.stack([col, row, np.zeros_like(col)], axis=-1).astype(np.int64)
+    cells = np.stack([col, row, np.zeros_like(col)], axis=0).astype(np.int64)
     return grout, noise.cell_hash(cells, int(prm["salt"]))
 
 
@@ -115,7 +115,7 @@ def planks(p, fw, prm):
     """Floor boards / parquet: staggered planks, per-plank tone, grain along the plank."""
     u, v = _plane_coords(p, prm["plane"])
     grout, cell = _grid(u, v, fw, prm, PLANK_STAGGER)
-    grain_p = np.stack([u * np.float32(0.15), v * np.float32(3.0), cell * np.float32(7.0)], axis=-1)
+    grain_p = np.stack([u * np.float32(0.15), v * np.float32(3.0), cell * np.float32(7.0)], axis=0)
     grain = 0.5 + 0.5 * np.tanh(noise.fbm(grain_p, fw * 3.0))
     body = 0.55 * (prm["cell_var"] * cell + (1 - prm["cell_var"]) * 0.5) + 0.25 * grain * prm["contrast"]
     return np.clip(body * (1 - grout) + grout, 0.0, 1.0)
@@ -123,7 +123,7 @@ def planks(p, fw, prm):
 
 def waves(p, fw, prm):
     """Sine bands along x (marble, sandstone, zebra, stripes), warped by noise."""
-    x = p[:, 0] * np.float32(prm["freq"])
+    x = p[0] * np.float32(prm["freq"])
     if prm["turbulence"] > 0:
         x = x + np.float32(prm["turbulence"]) * noise.fbm(p, fw, prm.get("detail", 1.0))
     return _wave(x, fw * prm["freq"], prm["sharpness"])
@@ -131,7 +131,7 @@ def waves(p, fw, prm):
 
 def rings(p, fw, prm):
     """Concentric rings around the y axis (wood grain, tree bark)."""
-    r = np.sqrt(p[:, 0] ** 2 + p[:, 2] ** 2) * np.float32(prm["freq"])
+    r = np.sqrt(p[0] ** 2 + p[2] ** 2) * np.float32(prm["freq"])
     r = r + np.float32(prm["turbulence"]) * noise.smooth(p * np.float32(0.5))
     return _wave(r, fw * prm["freq"], prm["sharpness"])
 
@@ -139,21 +139,21 @@ def rings(p, fw, prm):
 def plaid(p, fw, prm):
     """Crossing stripes along all three axes (tartan-like)."""
     f = prm["freq"]
-    s = sum(_wave(p[:, i] * np.float32(f), fw * f, prm["sharpness"]) for i in range(3))
+    s = sum(_wave(p[i] * np.float32(f), fw * f, prm["sharpness"]) for i in range(3))
     return s / 3.0
 
 
 def weave(p, fw, prm):
     """Fine woven fabric: products of perpendicular waves."""
     f = prm["freq"]
-    a = _wave(p[:, 0] * np.float32(f), fw * f, 1.0)
-    b = _wave((p[:, 1] + p[:, 2]) * np.float32(f), fw * f, 1.0)
+    a = _wave(p[0] * np.float32(f), fw * f, 1.0)
+    b = _wave((p[1] + p[2]) * np.float32(f), fw * f, 1.0)
     return np.clip(0.25 + 0.5 * a * b + 0.25 * prm["contrast"] * noise.smooth(p), 0.0, 1.0)
 
 
 def checker(p, fw, prm):
     """3D checkerboard of unit cells, fading to grey when cells get smaller than pixels."""
-    parity = (np.floor(p).astype(np.int64).sum(axis=-1) & 1).astype(np.float32)
+    parity = (np.floor(p).astype(np.int64).sum(axis=0) & 1).astype(np.float32)
     return 0.5 + (parity - 0.5) * _fade(fw)
 
 
@@ -164,15 +164,15 @@ def cells(p, fw, prm):
     if prm["levels"] > 0:
         value = np.floor(value * prm["levels"]) / max(prm["levels"] - 1, 1)
     frac = q - np.floor(q)
-    dist = np.min(np.minimum(frac, 1 - frac), axis=-1)
+    dist = np.min(np.minimum(frac, 1 - frac), axis=0)
     grout = _edge(prm["grout"] - dist, fw) if prm["grout"] > 0 else 0.0
     return np.clip(0.85 * value * (1 - grout) + grout, 0.0, 1.0)
 
 
 def dots(p, fw, prm):
     """Polka dots: a lattice of spheres cut by the surface."""
-    q = p + np.float32(0.5) * np.floor(p[:, 1:2] + 0.5) * np.float32(prm["stagger"])
-    d = np.linalg.norm(q - np.round(q), axis=-1)
+    q = p + np.float32(0.5) * np.floor(p[1:2] + 0.5) * np.float32(prm["stagger"])
+    d = np.sqrt(np.sum((q - np.round(q)) ** 2, axis=0))
     return _edge(prm["radius"] - d, fw) * _fade(fw * 0.5) + (1 - _fade(fw * 0.5)) * prm["radius"]
 
 

@@ -17,7 +17,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from ..geometry.erp import lat_range, ray_grid
+from ..geometry.erp import lat_range, pixel_to_ray, ray_grid
 from ..geometry.normals import cam_to_heading_aligned_map
 from ..geometry.spherical_stereo import depth_to_disparity_px
 from ..io.pairs import PairSample
@@ -36,12 +36,20 @@ POINT_LIGHT_SOFTENING = 1.0
 """Point-light falloff 1 / (d² + s²) · (1 + s²): irradiance at 1 m = intensity, no hot spots."""
 MIN_LIGHT_SHARE = 0.02
 """Light contributions below this share of the ambient are dropped (no shadow ray cast for them)."""
+TEXTURE_FILTER_PX = 1.5
+"""Texture prefilter width in pixels (a lens-like softness: no detail sharper than ~1.5 px)."""
+MAX_SHADOW_BITS = 8
+"""Bits reserved for shadow flags in the anti-aliasing edge key (one per light)."""
 MIN_INCIDENCE_COS = 0.15
 """Footprint of grazing pixels is capped at 1 / this times the head-on footprint."""
 LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 DISPLAY_GAMMA = 2.2
 TONE_KNEE = 0.8
 """Tone curve: linear below the knee, an exponential shoulder above (no hard clipping)."""
+EDGE_DEPTH_JUMP = 0.1
+EDGE_NORMAL_COS = 0.8
+SUBPIXEL_OFFSETS = ((-0.375, -0.125), (0.125, -0.375), (0.375, 0.125), (-0.125, 0.375))
+"""Rotated-grid sub-pixel sample offsets (du, dv) of anti-aliased pixels."""
 BLUR_PAD = 8
 """Columns wrapped around before blurring (the ERP's longitude seam has no border)."""
 
@@ -72,6 +80,8 @@ class RenderConfig:
     fov_deg: tuple[float, float, float, float] | None = None
     """Field of view [lon_min, lon_max, lat_min, lat_max] (None = full sphere)."""
     shadows: bool = True
+    antialias: bool = True
+    """Supersample edge pixels (material, depth or normal changes) with 4 extra rays."""
     visibility: bool = True
     """Compute the top-visibility (non-occlusion) mask with one extra ray per pixel."""
     exposure_percentile: float = 92.0
@@ -85,13 +95,20 @@ class RenderConfig:
 @dataclass
 class View:
     """One camera's render: linear radiance (H, W, 3), radial depth (H, W) (0 = miss), hit (H, W),
-    normals (H, W, 3) in the camera frame towards the camera (0 on misses), world hit points (H, W, 3)."""
+    normals (H, W, 3) in the camera frame towards the camera (0 on misses), world hit points (H, W, 3),
+    material and triangle indices."""
 
     radiance: np.ndarray
     depth: np.ndarray
     hit: np.ndarray
     normals: np.ndarray
     points: np.ndarray
+    material: np.ndarray
+    """(H, W) int32 material index, −1 = sky."""
+    triangle: np.ndarray
+    """(H, W) int64 triangle index, −1 = sky."""
+    shadow: np.ndarray
+    """(H, W) uint8 shadow bits: bit k set where light k would shine but is blocked."""
 
 
 @lru_cache(maxsize=8)
@@ -102,7 +119,7 @@ def _rays(height: int, width: int, fov_deg) -> np.ndarray:
 def _tensor(a: np.ndarray):
     import open3d as o3d
 
-    return o3d.core.Tensor(np.ascontiguousarray(a, dtype=np.float32))
+    return o3d.core.Tensor.from_numpy(np.ascontiguousarray(a, dtype=np.float32))
 
 
 def _rays6(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
@@ -112,69 +129,162 @@ def _rays6(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     return out
 
 
-def _irradiance(scene, points: np.ndarray, normals: np.ndarray, t: np.ndarray, cfg: RenderConfig) -> np.ndarray:
-    """Ambient + Σ lights (N, 3) at points (N, 3) with normals (N, 3) facing the viewer."""
-    E = np.broadcast_to(scene.ambient, points.shape).astype(np.float32)
+def _shadow_rays(px, nx, bias, lit, target, directional: bool) -> np.ndarray:
+    """Rays (n, 6) from the lit points (offset along the normal) to a light (tfar = 1)."""
+    rays = np.empty((lit.size, 6), dtype=np.float32)
+    for k in range(3):
+        rays[:, k] = px[k][lit] + nx[k][lit] * bias[lit]
+        rays[:, 3 + k] = target[k] * DIRECTIONAL_FAR if directional else target[k] - rays[:, k]
+    return rays
+
+
+def _irradiance(scene, points: np.ndarray, normals: np.ndarray, t: np.ndarray,
+                cfg: RenderConfig) -> tuple[np.ndarray, np.ndarray]:
+    """Ambient + Σ lights (N, 3) at points (N, 3) with normals (N, 3) facing the viewer, and the
+    shadow bits (N,) uint8 (bit k: light k is blocked) that mark shadow edges for anti-aliasing."""
+    px, nx = np.ascontiguousarray(points.T), np.ascontiguousarray(normals.T)
+    E = np.empty((3, points.shape[0]), dtype=np.float32)
+    E[:] = scene.ambient[:, None]
     rc = scene.raycaster()
-    bias = (SHADOW_BIAS[0] + SHADOW_BIAS[1] * t)[:, None]
+    bias = (SHADOW_BIAS[0] + SHADOW_BIAS[1] * t).astype(np.float32)
     floor = MIN_LIGHT_SHARE * max(float(scene.ambient.max()), 1e-3)
-    for light in scene.lights:
-        if light.position is not None:
-            to_light = light.position[None, :] - points
-            dist2 = dot3(to_light, to_light)
-            l_dir = to_light / np.sqrt(dist2)[:, None]
-            s2 = POINT_LIGHT_SOFTENING ** 2
-            atten = (1 + s2) / (dist2 + s2)
+    s2 = np.float32(POINT_LIGHT_SOFTENING ** 2)
+    shadow_bits = np.zeros(points.shape[0], dtype=np.uint8)
+    for bit, light in enumerate(scene.lights):
+        directional = light.position is None
+        if directional:
+            target = light.direction
+            cos = nx[0] * target[0] + nx[1] * target[1] + nx[2] * target[2]
+            weight = cos
         else:
-            l_dir = light.direction
-            atten = np.ones(points.shape[0], dtype=np.float32)
-        cos = dot3(normals, l_dir)
-        lit = np.flatnonzero(cos * atten * float(light.color.max()) > floor)
+            target = light.position
+            lx, ly, lz = target[0] - px[0], target[1] - px[1], target[2] - px[2]
+            dist2 = lx * lx + ly * ly + lz * lz
+            cos = (nx[0] * lx + nx[1] * ly + nx[2] * lz) / np.sqrt(dist2)
+            weight = cos * ((1 + s2) / (dist2 + s2))
+        lit = np.flatnonzero(weight * float(light.color.max()) > floor)
         if cfg.shadows and lit.size:
-            origin = points[lit] + normals[lit] * bias[lit]
-            if light.position is not None:
-                seg = light.position[None, :] - origin
-            else:
-                seg = np.broadcast_to(l_dir * DIRECTIONAL_FAR, origin.shape)
-            occluded = rc.test_occlusions(_tensor(_rays6(origin, seg)), tnear=0.0, tfar=1.0,
-                                          nthreads=cfg.nthreads).numpy()
+            rays = _shadow_rays(px, nx, bias, lit, target, directional)
+            occluded = rc.test_occlusions(_tensor(rays), tnear=0.0, tfar=1.0, nthreads=cfg.nthreads).numpy()
+            shadow_bits[lit[occluded]] |= np.uint8(1 << bit)
             lit = lit[~occluded]
-        w = np.zeros(points.shape[0], dtype=np.float32)
-        w[lit] = cos[lit] * atten[lit]
-        E = E + w[:, None] * light.color[None, :]
-    return E
+        w = weight[lit]
+        for k in range(3):
+            E[k][lit] += w * light.color[k]
+    return E.T, shadow_bits
+
+
+@dataclass
+class _Hits:
+    """First hits of N rays: t (N,) (inf = miss), indices of the hits, and per hit: oriented normal,
+    point, triangle, material, |cos| of incidence."""
+
+    t: np.ndarray
+    idx: np.ndarray
+    normals: np.ndarray
+    points: np.ndarray
+    triangles: np.ndarray
+    materials: np.ndarray
+    cos: np.ndarray
+
+
+def _trace(scene, origin: np.ndarray, dirs: np.ndarray, cfg: RenderConfig) -> _Hits:
+    out = scene.raycaster().cast_rays(_tensor(_rays6(origin, dirs)), nthreads=cfg.nthreads)
+    t = out["t_hit"].numpy()
+    idx = np.flatnonzero(np.isfinite(t))
+    n = out["primitive_normals"].numpy()[idx]
+    cosd = dot3(n, dirs[idx])
+    n[cosd > 0] *= -1
+    tri = out["primitive_ids"].numpy()[idx].astype(np.int64)
+    return _Hits(t=t, idx=idx, normals=n, points=origin + dirs[idx] * t[idx, None], triangles=tri,
+                 materials=scene.tri_material[tri], cos=np.abs(cosd))
+
+
+def _shade(scene, hits: _Hits, dirs: np.ndarray, cfg: RenderConfig,
+           pixel_angle: float) -> tuple[np.ndarray, np.ndarray]:
+    """Radiance (N, 3) of traced rays (lit solid textures at hits, the sky elsewhere) and the
+    shadow bits of the hits (see ``_irradiance``)."""
+    th = hits.t[hits.idx]
+    footprint = th * np.float32(pixel_angle * TEXTURE_FILTER_PX) / np.maximum(hits.cos, MIN_INCIDENCE_COS)
+    E, shadow_bits = _irradiance(scene, hits.points, hits.normals, th, cfg)
+    rad = np.empty((hits.t.shape[0], 3), dtype=np.float32)
+    rad[hits.idx] = albedo(scene.materials, hits.materials, hits.points, footprint) * E
+    miss = np.flatnonzero(~np.isfinite(hits.t))
+    if miss.size:
+        rad[miss] = sky_radiance(scene.sky, dirs[miss], pixel_angle)
+    return rad, shadow_bits
+
+
+def edge_pixels(material: np.ndarray, depth: np.ndarray, normals: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels whose 4-neighbourhood changes material key (−1 = sky) or, between two hits,
+    depth (relative jump > EDGE_DEPTH_JUMP) or normal (cos < EDGE_NORMAL_COS); columns wrap around."""
+    edge = np.zeros(material.shape, dtype=bool)
+    for axis, shift in ((0, 1), (1, 1)):
+        a = slice(None) if axis == 1 else slice(1, None)
+        b = slice(None) if axis == 1 else slice(None, -1)
+
+        def nb(x):
+            return np.roll(x, shift, axis=1) if axis == 1 else x
+
+        m0, m1 = material[a], nb(material)[b]
+        d0, d1 = depth[a], nb(depth)[b]
+        n0, n1 = normals[a], nb(normals)[b]
+        both = (m0 >= 0) & (m1 >= 0)
+        diff = (m0 != m1) | (both & ((np.abs(d0 - d1) > EDGE_DEPTH_JUMP * np.maximum(d0, d1))
+                                     | (np.sum(n0 * n1, axis=-1) < EDGE_NORMAL_COS)))
+        edge[a] |= diff
+        if axis == 1:
+            edge |= np.roll(diff, -shift, axis=1)
+        else:
+            edge[b] |= diff
+    return edge
+
+
+def _antialias(scene, rad: np.ndarray, edge_idx: np.ndarray, origin, R, cfg: RenderConfig, pixel_angle) -> None:
+    """Replace the radiance of edge pixels (flat indices) by the mean of centre + sub-pixel samples."""
+    h, w = cfg.height, cfg.width
+    v, u = np.divmod(edge_idx, w)
+    off = np.asarray(SUBPIXEL_OFFSETS, dtype=np.float64)
+    uu, vv = (u[None, :] + off[:, :1]).ravel(), (v[None, :] + off[:, 1:]).ravel()
+    dirs = apply3(pixel_to_ray(uu, vv, w, h, cfg.fov_deg).astype(np.float32), R)
+    sub = _shade(scene, _trace(scene, origin, dirs, cfg), dirs, cfg, pixel_angle)[0].reshape(len(off), -1, 3)
+    rad[edge_idx] = (rad[edge_idx] + sub.sum(axis=0)) / np.float32(len(off) + 1)
 
 
 def render_view(scene, T_world_cam: np.ndarray, cfg: RenderConfig) -> View:
-    """Render one ERP camera at pose ``T_world_cam`` (4, 4) → ``View``."""
+    """Render one ERP camera at pose ``T_world_cam`` (4, 4) → ``View``.
+
+    Ground truth comes from the pixel-centre rays; with ``cfg.antialias`` the colour of edge
+    pixels (``view_edges``: material, shadow, depth or normal changes) averages the centre and
+    ``SUBPIXEL_OFFSETS`` samples.
+    """
     h, w = cfg.height, cfg.width
     R = np.asarray(T_world_cam[:3, :3], dtype=np.float32)
     origin = np.asarray(T_world_cam[:3, 3], dtype=np.float32)
     dirs = apply3(_rays(h, w, cfg.fov_deg), R)
-    out = scene.raycaster().cast_rays(_tensor(_rays6(origin, dirs)), nthreads=cfg.nthreads)
-    t = out["t_hit"].numpy()
-    hit = np.isfinite(t)
-    idx = np.flatnonzero(hit)
-    n = out["primitive_normals"].numpy()[idx]
-    d = dirs[idx]
-    cosd = dot3(n, d)
-    n[cosd > 0] *= -1
-    th = t[idx]
-    pts = origin + d * th[:, None]
     pixel_angle = lat_range(cfg.fov_deg) / h
-    footprint = th * np.float32(pixel_angle) / np.maximum(np.abs(cosd), MIN_INCIDENCE_COS)
-    mats = scene.tri_material[out["primitive_ids"].numpy()[idx].astype(np.int64)]
-    rad = np.empty((h * w, 3), dtype=np.float32)
-    rad[idx] = albedo(scene.materials, mats, pts, footprint) * _irradiance(scene, pts, n, th, cfg)
-    miss = np.flatnonzero(~hit)
-    if miss.size:
-        rad[miss] = sky_radiance(scene.sky, dirs[miss], pixel_angle)
-    normals = np.zeros((h * w, 3), dtype=np.float32)
-    normals[idx] = apply3(n, R.T)
-    points = np.zeros((h * w, 3), dtype=np.float32)
-    points[idx] = pts
-    return View(radiance=rad.reshape(h, w, 3), depth=np.where(hit, t, 0.0).astype(np.float32).reshape(h, w),
-                hit=hit.reshape(h, w), normals=normals.reshape(h, w, 3), points=points.reshape(h, w, 3))
+    hits = _trace(scene, origin, dirs, cfg)
+    rad, shadow_bits = _shade(scene, hits, dirs, cfg, pixel_angle)
+    hit = np.isfinite(hits.t)
+
+    def grid(values, fill, dtype, channels=()):
+        out = np.full((h * w,) + channels, fill, dtype=dtype)
+        out[hits.idx] = values
+        return out.reshape((h, w) + channels)
+
+    view = View(radiance=rad.reshape(h, w, 3), depth=np.where(hit, hits.t, 0.0).astype(np.float32).reshape(h, w),
+                hit=hit.reshape(h, w), normals=grid(apply3(hits.normals, R.T), 0.0, np.float32, (3,)),
+                points=grid(hits.points, 0.0, np.float32, (3,)), material=grid(hits.materials, -1, np.int32),
+                triangle=grid(hits.triangles, -1, np.int64), shadow=grid(shadow_bits, 0, np.uint8))
+    if cfg.antialias:
+        _antialias(scene, rad, np.flatnonzero(view_edges(view)), origin, R, cfg, pixel_angle)
+    return view
+
+
+def view_edges(view: View) -> np.ndarray:
+    """(H, W) bool: the pixels ``render_view`` anti-aliases (material, shadow, depth or normal edges)."""
+    key = (view.material.astype(np.int64) << MAX_SHADOW_BITS) | view.shadow
+    return edge_pixels(key, view.depth, view.normals)
 
 
 def visible_from(scene, center: np.ndarray, view: View, cfg: RenderConfig) -> np.ndarray:

@@ -114,7 +114,7 @@ def vertex_normals(mesh: Mesh) -> np.ndarray:
 def displace(mesh: Mesh, amplitude: float, frequency: float, rng: np.random.Generator) -> Mesh:
     """Smooth noise displacement along vertex normals (lumpy rocks, blobs)."""
     offset = rng.uniform(-100, 100, 3)
-    n = noise.smooth((mesh.vertices * frequency + offset).astype(np.float32)).astype(np.float64)
+    n = noise.smooth((mesh.vertices * frequency + offset).T.astype(np.float32)).astype(np.float64)
     return Mesh(mesh.vertices + vertex_normals(mesh) * (amplitude * n)[:, None], mesh.triangles)
 
 

@@ -24,6 +24,8 @@ SUN_ANGULAR_RADIUS = 0.03
 """Sun disc radius (rad)."""
 STAR_FREQ = 120.0
 """Star lattice frequency on the unit sphere (cells per radian, roughly)."""
+CLOUD_SCALE = 0.3
+"""Cloud feature units per unit of the cloud plane (× the sky's frequency)."""
 CLOUD_HEIGHT = 0.15
 """Clouds are noise on a plane above the camera, seen at d / (elevation + CLOUD_HEIGHT)."""
 
@@ -94,9 +96,9 @@ def _sun(sky: Sky, dirs: np.ndarray) -> np.ndarray:
 
 def _clouds(sky: Sky, dirs: np.ndarray, elevation: np.ndarray, pixel_angle: float) -> np.ndarray:
     denom = np.maximum(elevation, 0.0) + CLOUD_HEIGHT
-    p = dirs[:, [0, 2]] / denom[:, None] * sky.freq * 0.3
-    p3 = np.concatenate([p, np.zeros_like(p[:, :1])], axis=-1)
-    fw = pixel_angle * sky.freq * 0.3 / denom ** 2
+    k = sky.freq * CLOUD_SCALE / denom
+    p3 = np.stack([dirs[:, 0] * k, dirs[:, 2] * k, np.zeros_like(k)], axis=0)
+    fw = pixel_angle * sky.freq * CLOUD_SCALE / denom ** 2
     c = np.clip((noise.fbm(p3, fw) - 0.1) * 0.9, 0.0, 1.0)
     return c * np.clip(elevation / 0.05, 0.0, 1.0)
 
@@ -112,17 +114,17 @@ def radiance(sky: Sky, dirs: np.ndarray, pixel_angle: float) -> np.ndarray:
         c = _clouds(sky, d, elevation, pixel_angle)[:, None]
         out = _gradient(sky, elevation) * (1 - c) + c * np.float32(0.9) + _sun(sky, d) * (1 - c) * 0.5
     elif s == "overcast":
-        out = _gradient(sky, elevation) * (1 + 0.15 * noise.smooth(d * sky.freq))[:, None]
+        out = _gradient(sky, elevation) * (1 + 0.15 * noise.smooth(d.T * sky.freq))[:, None]
     elif s == "night":
-        cells = np.floor(d * STAR_FREQ).astype(np.int64)
+        cells = np.floor(d.T * STAR_FREQ).astype(np.int64)
         star = (noise.cell_hash(cells, 7) > 0.985) * (pixel_angle * STAR_FREQ < 1.5)
         out = _gradient(sky, elevation) + star[:, None] * np.float32(0.8) * (elevation > 0)[:, None]
     elif s == "studio":
         out = sky.zenith * (1 - 0.4 * (1 - np.abs(d[:, 1:2])))
     elif s == "solid":
-        out = np.broadcast_to(sky.zenith, d.shape) * (1 + 0.05 * noise.smooth(d * sky.freq))[:, None]
+        out = np.broadcast_to(sky.zenith, d.shape) * (1 + 0.05 * noise.smooth(d.T * sky.freq))[:, None]
     elif s == "bands":
-        t = 0.5 + 0.5 * np.sin(elevation * sky.freq * 2 + noise.smooth(d * 2.0))
+        t = 0.5 + 0.5 * np.sin(elevation * sky.freq * 2 + noise.smooth(d.T * 2.0))
         out = sky.zenith * t[:, None] + sky.horizon * (1 - t[:, None])
     elif s == "lonlat_checker":
         lon = np.arctan2(d[:, 0], d[:, 2])
@@ -130,7 +132,7 @@ def radiance(sky: Sky, dirs: np.ndarray, pixel_angle: float) -> np.ndarray:
         t = (cells.astype(np.int64) & 1)[:, None]
         out = sky.zenith * t + sky.horizon * (1 - t)
     else:  # nebula
-        n = noise.fbm(d * sky.freq, np.full(d.shape[0], pixel_angle * sky.freq, np.float32))
+        n = noise.fbm(d.T * sky.freq, np.full(d.shape[0], pixel_angle * sky.freq, np.float32))
         t = np.clip(0.5 + 0.4 * n, 0.0, 1.0)[:, None]
         out = sky.zenith * t + sky.horizon * (1 - t) + sky.accent * np.clip(n - 1.0, 0.0, 1.0)[:, None]
     return (np.asarray(out, dtype=np.float32) * np.float32(sky.brightness)).astype(np.float32)

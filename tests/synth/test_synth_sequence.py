@@ -1,0 +1,89 @@
+import json
+from pathlib import Path
+
+import numpy as np
+import open3d as o3d
+import pytest
+
+from omnivo.errors import InputError
+from omnivo.geometry.erp import ray_grid
+from omnivo.io.images import read_rgb
+from omnivo.io.sequence import open_sequence
+from omnivo.synth.sequence import (META_FILE, SequenceConfig, config_from_settings, generate_sequence,
+                                   plan_sequence, render_frame)
+
+from synth_helpers import small
+
+SAMPLE = Path(__file__).resolve().parents[2] / "sequences" / "sample"
+CFG = SequenceConfig(frames=5, layout="indoor", seed=3, baseline=0.25, render=small(48))
+
+
+@pytest.fixture(scope="module")
+def seq_root(tmp_path_factory):
+    root = tmp_path_factory.mktemp("seq") / "s"
+    generate_sequence(root, CFG, command="test")
+    return root
+
+
+class TestSequence:
+    def test_readable_sequence_with_ground_truth(self, seq_root):
+        seq = open_sequence(seq_root)
+        assert len(seq) == 5 and seq.calib.baseline == 0.25 and seq.calib.fps == 10.0
+        assert seq.gt_poses.shape == (5, 4, 4) and seq.has_depth and seq.scene_mesh_path is not None
+        np.testing.assert_allclose(np.diff(seq.timestamps), 0.1)
+        f = seq[2]
+        assert f.top.shape == (24, 48, 3) and f.depth_gt.shape == (24, 48)
+        assert (seq_root / "gt_disparity" / "000002.npy").is_file() and (seq_root / "normals" / "000002.npy").is_file()
+
+    def test_depth_matches_a_cast_on_the_saved_scene_mesh(self, seq_root):
+        """scene.ply is in the groundtruth world frame: casting the frame's rays on it gives depth/."""
+        seq = open_sequence(seq_root)
+        mesh = o3d.io.read_triangle_mesh(str(seq.scene_mesh_path))
+        rc = o3d.t.geometry.RaycastingScene()
+        rc.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(mesh))
+        for i in (0, 4):
+            T, depth = seq.gt_poses[i], seq[i].depth_gt
+            d = ray_grid(24, 48).reshape(-1, 3) @ T[:3, :3].T
+            rays = np.concatenate([np.broadcast_to(T[:3, 3], d.shape), d], 1).astype(np.float32)
+            t = rc.cast_rays(o3d.core.Tensor(rays))["t_hit"].numpy().reshape(24, 48)
+            ok = depth > 0
+            assert ok.mean() > 0.9
+            np.testing.assert_allclose(depth[ok], t[ok], rtol=1e-4, atol=1e-4)
+
+    def test_frame_regenerates_from_meta(self, seq_root):
+        meta = json.loads((seq_root / META_FILE).read_text())
+        cfg = config_from_settings(meta["settings"])
+        assert cfg == CFG
+        f = render_frame(cfg, plan_sequence(cfg), 3)
+        np.testing.assert_array_equal(f["bottom"], read_rgb(seq_root / "bottom" / "000003.png"))
+        np.testing.assert_array_equal(f["depth"], np.load(seq_root / "depth" / "000003.npy"))
+
+    def test_jpeg_and_no_depth(self, tmp_path):
+        cfg = SequenceConfig(frames=2, seed=3, jpeg_quality=90, depth=False, extras=False, render=small(32))
+        generate_sequence(tmp_path / "j", cfg)
+        seq = open_sequence(tmp_path / "j")
+        assert not seq.has_depth and sorted(p.suffix for p in (tmp_path / "j" / "top").iterdir()) == [".jpg"] * 2
+        assert not (tmp_path / "j" / "normals").exists()
+
+    @pytest.mark.parametrize("change, message", [({"frames": 0}, "--frames"), ({"baseline": -1.0}, "--baseline"),
+                                                 ({"jpeg_quality": 0}, "--jpeg-quality"),
+                                                 ({"layout": "moon"}, "--layout")])
+    def test_bad_settings(self, tmp_path, change, message):
+        with pytest.raises(InputError, match=message):
+            generate_sequence(tmp_path / "x", SequenceConfig(**{**CFG.__dict__, **change}))
+
+
+def test_sample_first_frame_regenerates():
+    """The shipped sample is this generator's output: frame 0 renders again from its meta.json."""
+    if not (SAMPLE / META_FILE).is_file():
+        pytest.skip("sequences/sample has no meta.json")
+    meta = json.loads((SAMPLE / META_FILE).read_text())
+    cfg = config_from_settings(meta["settings"])
+    plan = plan_sequence(cfg)
+    seq = open_sequence(SAMPLE)
+    np.testing.assert_allclose(plan.trajectory.poses[0], seq.gt_poses[0], atol=1e-6)
+    f = render_frame(cfg, plan, 0)
+    for cam in ("top", "bottom"):
+        stored = getattr(seq[0], cam).astype(np.float32)
+        diff = np.abs(f[cam].astype(np.float32) - stored)
+        assert diff.mean() < 2.0, (cam, diff.mean())  # JPEG re-encoding only
