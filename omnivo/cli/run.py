@@ -37,7 +37,8 @@ def format_summary(summary) -> str:
     if summary.map_metrics:
         mm = summary.map_metrics
         lines.append(f"map accuracy {mm['accuracy_mean_m']:.4f} m (mean), completeness "
-                     f"{100 * mm['completeness']:.1f} % within {mm['threshold_m']:.2f} m")
+                     f"{100 * mm['completeness_visible']:.1f} % of the visible scene "
+                     f"({100 * mm['completeness']:.1f} % of all of it) within {mm['threshold_m']:.2f} m")
     lines.append(f"outputs in {summary.out_dir}")
     return "\n".join(lines)
 

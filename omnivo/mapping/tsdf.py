@@ -142,6 +142,7 @@ class TsdfMap:
         if not self._keyframes:
             return o3d.geometry.TriangleMesh(), o3d.geometry.PointCloud()
         mesh = vbg.extract_triangle_mesh(weight_threshold=float(self.cfg.min_weight)).to_legacy()
+        mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors), 0.0, 1.0))
         mesh.compute_vertex_normals()
         cloud = o3d.geometry.PointCloud(mesh.vertices)
         cloud.colors = mesh.vertex_colors

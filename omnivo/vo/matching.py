@@ -4,11 +4,13 @@ Both frames' bottom images are projected to six overlapping pinhole faces
 (:class:`~omnivo.geometry.cubemap.CubemapProjector`, face FOV > 90°).  Keypoints are picked on
 every face, one per grid cell by Shi-Tomasi corner score, but only inside the face's own 90° core
 (the directions for which that face is the most aligned), so every direction of the sphere is
-sampled once.  Dense flow is computed on each face in both directions; a keypoint is matched when its
-forward-flow end point stays on the (overlapping) face and the backward flow brings it back within
-``fb_threshold_px``.  The dense flow's end points are refined by Lucas-Kanade at the keypoints
-only (``refine_window``; cheap, and several times more precise than a coarse DIS preset).  End points that leave the face are *counted* (``dropped_border``), never
-silently lost; with the overlap a match has to move more than (FOV − 90°) / 2 to be dropped.
+sampled once.  Dense flow is computed on each face in both directions and refined by Lucas-Kanade
+at the keypoints only (``refine_window``; cheap, and several times more precise than a coarse DIS
+preset).  A keypoint is matched when its end point stays on the (overlapping) face and the
+backward flow brings it back within ``fb_threshold_px``.  A keypoint that fails on its own face
+is tracked again from its position on the neighbouring face it is closest to (re-projection; with
+the overlap it lies well inside that face).  End points that leave that face too are *counted*
+(``dropped_border``), never silently lost.
 Matches are returned as unit rays in each frame's camera frame.
 """
 
@@ -20,7 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from omnivo.geometry.cubemap import NUM_FACES, CubemapConfig, CubemapProjector, face_pixel_to_ray
+from omnivo.geometry.cubemap import (NUM_FACES, CubemapConfig, CubemapProjector, face_pixel_to_ray,
+                                     ray_to_face_pixel)
 from .config import MatchingConfig
 from .flow import OpticalFlow
 
@@ -64,7 +67,9 @@ class Matches:
     xy_ref, xy_tgt: (M, 2) face pixel coordinates in the reference and target faces (same face);
     rays_ref, rays_tgt: (M, 3) unit rays in each frame's camera frame.
     Counts: keypoints (of the reference), dropped_border (end point left the face or the image's
-    field of view), fb_rejected (failed the forward-backward check).
+    field of view, also on the neighbouring face), fb_rejected (failed the forward-backward check),
+    reprojected (matched on the neighbouring face after failing on the keypoint's own face; for
+    those, ``face`` and ``xy_ref`` are on the neighbouring face).
     """
 
     index: np.ndarray
@@ -76,6 +81,8 @@ class Matches:
     keypoints: int
     dropped_border: int
     fb_rejected: int
+    reprojected: int = 0
+    """Matches found on the neighbouring face after failing on the keypoint's own face."""
 
     def __len__(self) -> int:
         return len(self.index)
@@ -84,7 +91,7 @@ class Matches:
         """The matches selected by a boolean mask (counts unchanged)."""
         return Matches(self.index[keep], self.face[keep], self.xy_ref[keep], self.xy_tgt[keep],
                        self.rays_ref[keep], self.rays_tgt[keep], self.keypoints, self.dropped_border,
-                       self.fb_rejected)
+                       self.fb_rejected, self.reprojected)
 
 
 def sample_faces(maps: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -183,11 +190,44 @@ class CubemapMatcher:
             out[s], ok[s] = p1.reshape(-1, 2), status.ravel() == 1
         return out, ok
 
-    def match(self, ref: FaceView, tgt: FaceView) -> Matches:
-        """Match the keypoints of ``ref`` into ``tgt`` with forward-backward checked flow."""
+    def _on_face(self, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """(M,) bool: face pixel coordinates inside the face and the image's field of view."""
         n = self.face_size
-        empty = np.zeros((0,), np.int64)
-        if ref.num_keypoints == 0:
+        inside = (xy >= 0).all(-1) & (xy <= n - 1).all(-1)
+        r = np.rint(xy[inside]).astype(np.int64)
+        inside[inside] &= self.projector.face_valid[face[inside], r[:, 1], r[:, 0]]
+        return inside
+
+    def _track(self, ref: FaceView, tgt: FaceView, fwd, bwd, face, xy):
+        """Flow + refinement from face points (M,) of ``ref``; returns (end points, on_face, fb_ok)."""
+        xy1 = xy + sample_faces(fwd, face, xy)
+        xy1, ok1 = self._refine(ref.faces, tgt.faces, face, xy, xy1)
+        on_face = self._on_face(face, xy1)
+        back = xy1 + sample_faces(bwd, face, xy1)
+        back, ok2 = self._refine(tgt.faces, ref.faces, face, xy1, back)
+        fb_ok = ok1 & ok2 & (np.linalg.norm(back - xy, axis=-1) < self.cfg.fb_threshold_px)
+        return xy1, on_face, fb_ok
+
+    def _neighbour(self, rays: np.ndarray):
+        """The second most aligned face of rays (M, 3) and their pixel coordinates there."""
+        dots = rays @ self.projector.R_cam_face[:, :, 2].T
+        second = np.argsort(-dots, axis=1)[:, 1]
+        face, x, y, inside = ray_to_face_pixel(rays, self.cube, face=second)
+        xy = np.stack([x, y], axis=-1)
+        inside &= self._on_face(face, np.nan_to_num(xy, nan=-1.0))
+        return face, xy, inside
+
+    def match(self, ref: FaceView, tgt: FaceView) -> Matches:
+        """Match the keypoints of ``ref`` into ``tgt`` with forward-backward checked flow.
+
+        A keypoint whose match fails on its own face (end point off the face, or the check fails
+        near the border) is tracked again from its position on the neighbouring face it is closest
+        to, where it lies well inside (``reprojected``).
+        """
+        n = self.face_size
+        k = ref.num_keypoints
+        if k == 0:
+            empty = np.zeros((0,), np.int64)
             return Matches(empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)),
                            np.zeros((0, 3)), 0, 0, 0)
         faces = np.unique(ref.kp_face)
@@ -195,18 +235,20 @@ class CubemapMatcher:
         bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
         fwd[faces] = self.flow(ref.faces[faces], tgt.faces[faces])
         bwd[faces] = self.flow(tgt.faces[faces], ref.faces[faces])
-        kf, kxy = ref.kp_face, ref.kp_xy
-        xy1 = kxy + fwd[kf, kxy[:, 1].astype(np.int64), kxy[:, 0].astype(np.int64)]
-        xy1, ok1 = self._refine(ref.faces, tgt.faces, kf, kxy, xy1)
-        on_face = (xy1 >= 0).all(-1) & (xy1 <= n - 1).all(-1)
-        on_face[on_face] &= self.projector.face_valid[kf[on_face], np.rint(xy1[on_face, 1]).astype(np.int64),
-                                                      np.rint(xy1[on_face, 0]).astype(np.int64)]
-        back = xy1 + sample_faces(bwd, kf, xy1)
-        back, ok2 = self._refine(tgt.faces, ref.faces, kf, xy1, back)
-        fb_ok = ok1 & ok2 & (np.linalg.norm(back - kxy, axis=-1) < self.cfg.fb_threshold_px)
+        face, xy0 = ref.kp_face.copy(), ref.kp_xy.copy()
+        xy1, on_face, fb_ok = self._track(ref, tgt, fwd, bwd, face, xy0)
+        retry = np.nonzero(~(on_face & fb_ok))[0]
+        f2, xy2, inside = self._neighbour(ref.kp_rays[retry])
+        inside &= np.isin(f2, faces)
+        retry, f2, xy2 = retry[inside], f2[inside], xy2[inside]
+        r_xy1, r_on, r_fb = self._track(ref, tgt, fwd, bwd, f2, xy2)
+        reproj = r_on & r_fb
+        # keypoints re-tracked on a neighbour face take that attempt's outcome
+        face[retry], xy0[retry], xy1[retry] = f2, xy2, r_xy1
+        on_face[retry], fb_ok[retry] = r_on, r_fb
         keep = on_face & fb_ok
         idx = np.nonzero(keep)[0]
-        rays_tgt = face_pixel_to_ray(kf[idx], xy1[idx, 0], xy1[idx, 1], self.cube)
-        return Matches(idx, kf[idx], kxy[idx], xy1[idx], ref.kp_rays[idx], rays_tgt,
-                       keypoints=ref.num_keypoints, dropped_border=int((~on_face).sum()),
-                       fb_rejected=int((on_face & ~fb_ok).sum()))
+        rays_tgt = face_pixel_to_ray(face[idx], xy1[idx, 0], xy1[idx, 1], self.cube)
+        return Matches(idx, face[idx], xy0[idx], xy1[idx], ref.kp_rays[idx], rays_tgt,
+                       keypoints=k, dropped_border=int((~on_face).sum()),
+                       fb_rejected=int((on_face & ~fb_ok).sum()), reprojected=int(reproj.sum()))

@@ -220,7 +220,8 @@ class Odometry:
              "depth_invalid": cur.lifted.invalid, "uncertainty_filtered": cur.lifted.filtered}
         if edge is not None:
             m = edge.matches
-            c.update(matches=len(m), dropped_border=m.dropped_border, fb_rejected=m.fb_rejected,
+            c.update(matches=len(m), dropped_border=m.dropped_border, reprojected=m.reprojected,
+                     fb_rejected=m.fb_rejected,
                      matches_lifted=int(edge.lifted.sum()), inliers=edge.alignment.num_inliers)
         return c
 

@@ -51,7 +51,7 @@ class RunSummary:
     tracking_fps: float
     """Frames per second of reading + tracking (stereo, matching, alignment, pose graph)."""
     end_to_end_fps: float
-    """Frames per second including the map build and writing the outputs."""
+    """Frames per second including the map build and writing the outputs (not the evaluation)."""
     metrics: dict | None
     map_metrics: dict | None
     files: dict[str, str] = field(default_factory=dict)
@@ -88,6 +88,7 @@ def _frame_line(result: FrameResult, read_s: float) -> str:
 
 
 def _trajectory_metrics(seq, run: RunResult) -> dict | None:
+    """``TrajectoryMetrics.to_dict()`` of the run against the ground truth (None without GT)."""
     if seq.gt_poses is None or len(run.indices) < 2:
         return None
     from evo.core.trajectory import PoseTrajectory3D
@@ -96,8 +97,7 @@ def _trajectory_metrics(seq, run: RunResult) -> dict | None:
 
     ref = PoseTrajectory3D(poses_se3=list(seq.gt_poses[run.indices]), timestamps=run.timestamps.copy())
     est = PoseTrajectory3D(poses_se3=list(run.poses), timestamps=run.timestamps.copy())
-    metrics = evaluate(ref, est)
-    return {"metrics": metrics.to_dict(), "T_gt_est": metrics.T_ref_est}
+    return evaluate(ref, est).to_dict()
 
 
 def _check_inputs(seq, cfg: OdometryConfig) -> None:
@@ -111,12 +111,12 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
                  config: OdometryConfig | None = None, config_path: str | Path | None = None,
                  max_frames: int | None = None, build_map: bool | None = None, progress: bool = True,
                  on_frame: Callable[[FrameResult], None] | None = None,
-                 on_finish: Callable[[RunResult, dict], None] | None = None) -> RunSummary:
+                 on_finish: Callable[[RunResult, dict], None] | None = None, evaluate: bool = True) -> RunSummary:
     """Track a sequence and write the outputs (see the module docstring).
 
     stereo overrides ``config.stereo``; build_map overrides ``config.map.enabled``;
     on_frame is called with every :class:`FrameResult` (a live viewer), on_finish with the
-    :class:`RunResult` and the written files (name → path).
+    :class:`RunResult` and the written files (name → path); evaluate=False skips the metrics.
     """
     import omnivo.stereo
     from omnivo.io.sequence import open_sequence
@@ -148,7 +148,7 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
     t_track = time.perf_counter() - t0
     run = vo.finish()
     mapper = mappers[0] if mappers and failure is None else None
-    summary = _write_outputs(seq, cfg, out, run, mapper, t0, t_track, state)
+    summary = _write_outputs(seq, cfg, out, run, mapper, t0, t_track, state, evaluate)
     if on_finish is not None:
         on_finish(run, summary.files)
     if isinstance(failure, OmnivoError):
@@ -181,7 +181,8 @@ def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bo
             on_frame(result)
 
 
-def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_track: float, state) -> RunSummary:
+def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_track: float, state,
+                   evaluate: bool) -> RunSummary:
     from omnivo.io.trajectory import write_kitti, write_tum
 
     files = {"frames": str(out / FRAMES_FILE)}
@@ -189,32 +190,35 @@ def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_tra
         write_tum(out / TRAJECTORY_TUM, run.timestamps, run.poses)
         write_kitti(out / TRAJECTORY_KITTI, run.poses)
         files.update(trajectory_tum=str(out / TRAJECTORY_TUM), trajectory_kitti=str(out / TRAJECTORY_KITTI))
-    traj = _trajectory_metrics(seq, run)
-    map_info, map_metrics = None, None
+    map_info, cloud = None, None
     if mapper is not None and len(mapper):
-        map_info, map_metrics = _write_map(seq, mapper, run, out, traj)
+        map_info, cloud = _write_map(mapper, run, out)
         files.update(map_mesh=str(out / MAP_MESH), map_points=str(out / MAP_POINTS))
     wall = time.perf_counter() - t0
+    t_eval = time.perf_counter()
+    metrics = _trajectory_metrics(seq, run) if evaluate else None
+    map_metrics = _map_metrics(seq, run, cloud, cfg) if evaluate and cloud is not None else None
     frames = len(run.indices)
     summary = RunSummary(
         out_dir=out, frames=frames, lost=run.num_lost, keyframes=len(run.keyframes),
         tracking_fps=frames / t_track if t_track > 0 else 0.0, end_to_end_fps=frames / wall if wall > 0 else 0.0,
-        metrics=traj["metrics"] if traj else None, map_metrics=map_metrics, files=files, run=run)
+        metrics=metrics, map_metrics=map_metrics, files=files, run=run)
     doc = {
         "sequence": str(seq.root), "config": cfg.to_dict(), "versions": _versions(),
         "frames": frames, "frames_in_sequence": len(seq), "lost": run.num_lost, "lost_frames":
         [int(i) for i, s in zip(run.indices, run.statuses) if s == "lost"], "keyframes": run.keyframes,
         "edges": run.num_edges, "timings_s": {k: round(v, 4) for k, v in run.timings.items()},
         "tracking_s": round(t_track, 3), "wall_s": round(wall, 3), "tracking_fps": round(summary.tracking_fps, 3),
-        "end_to_end_fps": round(summary.end_to_end_fps, 3), "metrics": summary.metrics,
-        "map": map_info, "map_metrics": map_metrics, "interrupted": state["interrupted"], "error": state["error"],
+        "end_to_end_fps": round(summary.end_to_end_fps, 3), "evaluation_s": round(time.perf_counter() - t_eval, 3),
+        "metrics": summary.metrics, "map": map_info, "map_metrics": map_metrics,
+        "interrupted": state["interrupted"], "error": state["error"],
     }
     (out / RUN_JSON).write_text(json.dumps(doc, indent=2))
     files["run_json"] = str(out / RUN_JSON)
     return summary
 
 
-def _write_map(seq, mapper, run: RunResult, out: Path, traj):
+def _write_map(mapper, run: RunResult, out: Path):
     from omnivo.mapping.tsdf import write_map
 
     t = time.perf_counter()
@@ -222,11 +226,15 @@ def _write_map(seq, mapper, run: RunResult, out: Path, traj):
     stats = write_map(mesh, cloud, out / MAP_MESH, out / MAP_POINTS)
     info = {"keyframes_fused": len(mapper), "vertices": stats.vertices, "triangles": stats.triangles,
             "points": stats.points, "build_s": round(time.perf_counter() - t, 3)}
-    metrics = None
-    if seq.scene_mesh_path is not None and traj is not None and stats.points:
-        from omnivo.mapping.map_eval import evaluate_map, read_scene
+    return info, cloud
 
-        metrics = evaluate_map(np.asarray(cloud.points), read_scene(seq.scene_mesh_path),
-                               T_scene_map=traj["T_gt_est"]).to_dict()
-        metrics["alignment"] = "se3 (the ATE alignment of the trajectory)"
-    return info, metrics
+
+def _map_metrics(seq, run: RunResult, cloud, cfg: OdometryConfig) -> dict | None:
+    """Map accuracy / completeness against the sequence's scene.ply (None without it or GT poses)."""
+    if seq.scene_mesh_path is None or seq.gt_poses is None or len(cloud.points) == 0:
+        return None
+    from omnivo.mapping.map_eval import alignment_from_poses, evaluate_map, read_scene
+
+    T_gt_est = alignment_from_poses(seq.gt_poses[run.indices], run.poses)
+    return evaluate_map(np.asarray(cloud.points), read_scene(seq.scene_mesh_path), T_scene_map=T_gt_est,
+                        viewpoints=(T_gt_est @ run.poses)[:, :3, 3], max_view_distance=cfg.map.max_depth_m).to_dict()

@@ -81,3 +81,20 @@ def render_frames(room, poses, height, width, baseline=0.2, black=()):
         frames.append(Frame(index=i, name=f"{i:06d}", timestamp=i / 30.0, top=top, bottom=bottom,
                             pose_gt=T, depth_gt=depth))
     return frames
+
+
+def write_sequence(root, room, poses, height, width, baseline=0.2, fps=30.0, scene_mesh=True):
+    """A sequence folder of the room (images, GT poses and depth, and its box as scene.ply)."""
+    from omnivo.io.calib import Calib
+    from omnivo.io.sequence import SequenceWriter
+
+    with SequenceWriter(root, Calib(baseline=baseline, fps=fps)) as w:
+        for f in render_frames(room, poses, height, width, baseline):
+            w.add(f.top, f.bottom, timestamp=f.timestamp, pose=f.pose_gt, depth=f.depth_gt)
+    if scene_mesh:
+        import open3d as o3d
+
+        box = o3d.geometry.TriangleMesh.create_box(*(2 * room.half))
+        box.translate(-room.half)
+        o3d.io.write_triangle_mesh(str(root / "scene.ply"), box)
+    return root

@@ -1,0 +1,54 @@
+import pytest
+
+from omnivo.errors import ConfigError
+from omnivo.vo.config import OdometryConfig, from_dict, load_config
+
+
+class TestLoadConfig:
+    def test_defaults_without_file(self):
+        cfg = load_config(None)
+        assert cfg == OdometryConfig()
+        assert cfg.stereo == "sgbm" and cfg.lifting.filter is True
+
+    def test_nested_yaml_and_overrides(self, tmp_path):
+        p = tmp_path / "vo.yaml"
+        p.write_text("matching:\n  face_size: 96\nlifting:\n  filter: false\nmap:\n  voxel_size: 0.03\n")
+        cfg = load_config(p, overrides={"stereo": "gt", "map": {"enabled": False}})
+        assert cfg.matching.face_size == 96 and cfg.lifting.filter is False
+        assert cfg.map.voxel_size == 0.03 and cfg.map.enabled is False and cfg.stereo == "gt"
+        assert cfg.matching.face_fov_deg == OdometryConfig().matching.face_fov_deg
+
+    @pytest.mark.parametrize("text, key", [
+        ("stero: gt\n", "stero"),
+        ("lifting:\n  filtr: false\n", "filtr"),
+        ("map:\n  voxel: 0.1\n", "voxel"),
+    ])
+    def test_unknown_key_is_an_error_naming_it(self, tmp_path, text, key):
+        p = tmp_path / "bad.yaml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=f"unknown key '{key}'"):
+            load_config(p)
+
+    @pytest.mark.parametrize("text", ["lifting:\n  filter: 3\n", "matching:\n  face_size: 1.5\n",
+                                      "map: 4\n", "alignment:\n  robust_loss: 2\n"])
+    def test_wrong_types(self, tmp_path, text):
+        p = tmp_path / "bad.yaml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=str(p)):
+            load_config(p)
+
+    def test_unreadable_and_invalid_files(self, tmp_path):
+        with pytest.raises(ConfigError, match="cannot read"):
+            load_config(tmp_path / "missing.yaml")
+        p = tmp_path / "broken.yaml"
+        p.write_text("a: [1, 2\n")
+        with pytest.raises(ConfigError, match="invalid YAML"):
+            load_config(p)
+        p.write_text("- 1\n- 2\n")
+        with pytest.raises(ConfigError, match="mapping"):
+            load_config(p)
+
+    def test_round_trip_through_dict(self):
+        cfg = OdometryConfig()
+        cfg.keyframes.extra_edges = 5
+        assert from_dict(OdometryConfig, cfg.to_dict()) == cfg

@@ -1,0 +1,102 @@
+"""The streaming tracker on short rendered sequences with ground-truth depth (the ``gt`` oracle)."""
+
+import numpy as np
+import pytest
+
+from omnivo.geometry.poses import invert, relative, rotation_angle
+from omnivo.io.calib import Calib
+from omnivo.vo.config import KeyframeConfig, OdometryConfig
+from omnivo.vo.gt_depth import GroundTruthDepth
+from omnivo.vo.odometry import STATUS_INIT, STATUS_LOST, STATUS_TRACKED, Odometry
+
+from vo_scene import BoxRoom, render_frames, smooth_trajectory
+
+H, W, N = 128, 256, 30
+BLACK = (12, 13, 14)
+CALIB = Calib(baseline=0.2)
+
+
+def rpe(est, gt, pairs=None):
+    """(RTE m, RRE deg) RMSE over consecutive frame pairs; ``gt`` in its own world."""
+    gtw = invert(gt[0]) @ gt
+    pairs = range(len(est) - 1) if pairs is None else pairs
+    E = [invert(relative(gtw[i], gtw[i + 1])) @ relative(est[i], est[i + 1]) for i in pairs]
+    rte = np.sqrt(np.mean([e[:3, 3] @ e[:3, 3] for e in E]))
+    rre = np.degrees(np.sqrt(np.mean([rotation_angle(e[:3, :3]) ** 2 for e in E])))
+    return rte, rre
+
+
+def position_error(est, gt):
+    return float(np.mean(np.linalg.norm(est[:, :3, 3] - (invert(gt[0]) @ gt)[:, :3, 3], axis=1)))
+
+
+def track(frames, cfg=None):
+    vo = Odometry(cfg or OdometryConfig(), GroundTruthDepth(), CALIB)
+    results = [vo.track(f) for f in frames]
+    return results, vo.finish()
+
+
+@pytest.fixture(scope="module")
+def room():
+    return BoxRoom(half_size=(4.0, 1.5, 5.0))
+
+
+@pytest.fixture(scope="module")
+def sequence(room):
+    gt = smooth_trajectory(N, speed=0.03)
+    return gt, render_frames(room, gt, H, W)
+
+
+@pytest.fixture(scope="module")
+def tracked(sequence):
+    return track(sequence[1])
+
+
+class TestOdometryWithGroundTruthDepth:
+    def test_relative_errors_are_small(self, sequence, tracked):
+        gt, _ = sequence
+        results, run = tracked
+        assert [r.status for r in results] == [STATUS_INIT] + [STATUS_TRACKED] * (N - 1)
+        rte, rre = rpe(run.poses, gt)
+        assert rte < 0.0015 and rre < 0.06, (rte, rre)
+        assert position_error(run.poses, gt) < 0.01
+        np.testing.assert_allclose(run.poses[0], np.eye(4), atol=1e-6)  # world = first camera
+
+    def test_pose_graph_is_no_worse_than_chained_odometry(self, sequence, tracked):
+        gt, frames = sequence
+        chain_cfg = OdometryConfig(keyframes=KeyframeConfig(min_inlier_ratio=2.0, extra_edges=0,
+                                                            consecutive_edge=False))  # every frame a keyframe
+        _, chain = track(frames, chain_cfg)
+        assert len(chain.keyframes) == N and chain.num_edges == N - 1
+        _, graph = tracked
+        assert len(graph.keyframes) < N / 3 and graph.num_edges > N
+        assert position_error(graph.poses, gt) <= position_error(chain.poses, gt)
+        assert rpe(graph.poses, gt)[0] <= 1.1 * rpe(chain.poses, gt)[0]
+
+    def test_frame_results_carry_what_a_viewer_shows(self, tracked):
+        results, _ = tracked
+        r = results[5]
+        assert r.matches is not None and len(r.match_inliers) == len(r.matches)
+        assert 0 < r.match_inliers.sum() <= len(r.matches)
+        assert r.counts["inliers"] == r.match_inliers.sum()
+        assert r.faces.shape[0] == 6 and r.keyframe_faces.shape == r.faces.shape
+        assert r.stereo.depth.shape == (H, W) and r.bottom.shape == (H, W, 3)
+        assert r.keyframe_points.shape[1] == 3 and len(r.keyframe_points) > 50
+        assert set(r.timings) >= {"stereo", "keypoints", "flow", "align", "graph", "total"}
+        line = r.to_json()
+        assert line["status"] == STATUS_TRACKED and "timings_ms" in line and "dropped_border" in line
+
+
+class TestTrackingFailure:
+    def test_black_frames_are_marked_and_tracking_recovers(self, room):
+        gt = smooth_trajectory(24, speed=0.04, seed=1)
+        frames = render_frames(room, gt, H, W, black=BLACK)
+        results, run = track(frames)
+        lost = [r.index for r in results if r.status == STATUS_LOST]
+        assert lost == list(BLACK)
+        assert all("texture-less" in results[i].reason for i in BLACK)
+        assert run.num_lost == len(BLACK) and len(run.poses) == len(frames)
+        good = [i for i in range(len(frames) - 1) if i + 1 not in BLACK and i not in BLACK]
+        rte, _ = rpe(run.poses, gt, good)
+        assert rte < 0.003
+        assert position_error(run.poses, gt) < 0.05

@@ -1,0 +1,104 @@
+"""``omnivo run`` and ``omnivo eval-map`` on a tiny rendered sequence."""
+
+import json
+
+import numpy as np
+import pytest
+
+from omnivo.cli.main import main
+from omnivo.io.trajectory import read_tum
+
+from vo_scene import BoxRoom, smooth_trajectory, write_sequence
+
+FRAMES = 10
+
+
+@pytest.fixture(scope="module")
+def seq(tmp_path_factory):
+    room = BoxRoom(half_size=(4.0, 1.5, 5.0))
+    return write_sequence(tmp_path_factory.mktemp("seq") / "box", room, smooth_trajectory(FRAMES), 128, 256)
+
+
+@pytest.fixture(scope="module")
+def full_run(seq, tmp_path_factory):
+    out = tmp_path_factory.mktemp("run") / "out"
+    code = main(["run", str(seq), "--out", str(out), "--stereo", "gt", "--quiet"])
+    return code, out
+
+
+class TestRun:
+    def test_writes_all_outputs(self, full_run):
+        code, out = full_run
+        assert code == 0
+        for name in ("trajectory.tum", "trajectory_kitti.txt", "frames.jsonl", "map_mesh.ply",
+                     "map_points.ply", "run.json"):
+            assert (out / name).is_file(), name
+        lines = [json.loads(x) for x in (out / "frames.jsonl").read_text().splitlines()]
+        assert [x["index"] for x in lines] == list(range(FRAMES))
+        assert {"status", "matches", "inliers", "dropped_border", "timings_ms", "pose_tum"} <= set(lines[1])
+        t, poses = read_tum(out / "trajectory.tum")
+        assert len(t) == FRAMES and np.allclose(poses[0], np.eye(4), atol=1e-6)
+        assert len((out / "trajectory_kitti.txt").read_text().splitlines()) == FRAMES
+        run = json.loads((out / "run.json").read_text())
+        assert run["frames"] == FRAMES and run["lost"] == 0 and run["config"]["stereo"] == "gt"
+        assert {"rte_m", "rre_deg", "ate_m"} <= set(run["metrics"])
+        assert run["metrics"]["rte_m"]["rmse"] < 0.003
+        assert run["map_metrics"]["accuracy_mean_m"] < 0.01
+        assert run["map_metrics"]["completeness_visible"] > 0.15  # far walls: depth σ too large at 128 rows
+        assert run["versions"]["omnivo"] and run["tracking_fps"] > 0
+
+    def test_prints_rte_rre_ate(self, seq, tmp_path, capsys):
+        assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "gt", "--max-frames", "4",
+                     "--no-map"]) == 0
+        text = capsys.readouterr().out
+        assert "RTE" in text and "RRE" in text and "ATE" in text
+        assert len((tmp_path / "o" / "frames.jsonl").read_text().splitlines()) == 4
+        assert not (tmp_path / "o" / "map_mesh.ply").exists()
+
+    def test_unknown_config_key(self, seq, tmp_path, capsys):
+        cfg = tmp_path / "vo.yaml"
+        cfg.write_text("lifting:\n  filtre: false\n")
+        assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--config", str(cfg), "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "filtre" in err[0] and str(cfg) in err[0]
+
+    def test_bad_sequence(self, tmp_path, capsys):
+        assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+        assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+    def test_unknown_stereo_backend(self, seq, tmp_path, capsys):
+        assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "nope", "--quiet"]) == 2
+        assert "nope" in capsys.readouterr().err
+
+    def test_error_mid_run_keeps_what_was_computed(self, seq, tmp_path, capsys):
+        import shutil
+
+        broken = tmp_path / "broken"
+        shutil.copytree(seq, broken)
+        png = broken / "bottom" / "000006.png"
+        png.write_bytes(png.read_bytes()[:200])  # the header (image size) is intact, the data truncated
+        out = tmp_path / "o"
+        assert main(["run", str(broken), "--out", str(out), "--stereo", "gt", "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and "000006" in err[0]
+        assert len((out / "frames.jsonl").read_text().splitlines()) == 6
+        assert len(read_tum(out / "trajectory.tum")[0]) == 6
+        run = json.loads((out / "run.json").read_text())
+        assert run["frames"] == 6 and run["error"]
+
+
+class TestEvalMap:
+    def test_against_the_scene(self, seq, full_run, tmp_path, capsys):
+        _, out = full_run
+        args = ["eval-map", str(out / "map_points.ply"), str(seq / "scene.ply"), "--est",
+                str(out / "trajectory.tum"), "--gt", str(seq / "groundtruth.tum"), "--out", str(tmp_path)]
+        assert main(args) == 0
+        m = json.loads((tmp_path / "map_metrics.json").read_text())
+        assert m["accuracy_mean_m"] < 0.01 and m["completeness_visible"] > 0.15
+        assert "accuracy" in capsys.readouterr().out
+
+    def test_est_needs_gt(self, seq, full_run, capsys):
+        _, out = full_run
+        assert main(["eval-map", str(out / "map_points.ply"), str(seq / "scene.ply"), "--est",
+                     str(out / "trajectory.tum")]) == 2
+        assert "--gt" in capsys.readouterr().err
