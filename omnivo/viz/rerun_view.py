@@ -40,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
+import socket
 import sys
 import time
 import urllib.parse
@@ -322,6 +323,8 @@ class RerunLogger:
             self._rr.spawn(executable_path=_viewer_executable(), recording=rec, default_blueprint=blueprint)
         else:
             port = mode.port or DEFAULT_GRPC_PORT
+            _check_port_free(port, "the gRPC port", "stop it, or pick another port with serve:PORT")
+            _check_port_free(WEB_PORT, "the web viewer port", "stop it, or use save:PATH.rrd")
             grpc_url = rec.serve_grpc(grpc_port=port, default_blueprint=blueprint)
             self._rr.serve_web_viewer(web_port=WEB_PORT, open_browser=False, connect_to=grpc_url)
             self.viewer_url = f"http://localhost:{WEB_PORT}/?url={urllib.parse.quote(grpc_url, safe='')}"
@@ -501,6 +504,17 @@ class RerunLogger:
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+def _check_port_free(port: int, what: str, hint: str) -> None:
+    """InputError naming ``--rerun serve`` when ``port`` cannot be bound (rerun would only log it)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            probe.bind(("0.0.0.0", port))
+        except OSError as e:
+            raise InputError(f"--rerun serve: {what} {port} is not free ({e.strerror}); another viewer or server "
+                             f"may be running: {hint}") from None
 
 
 def _viewer_executable() -> str:

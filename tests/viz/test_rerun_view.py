@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import socket
 from dataclasses import dataclass
 
 import numpy as np
@@ -256,6 +257,14 @@ class TestLogger:
         with rv.RerunLogger(f"save:{tmp_path / 'm.rrd'}") as logger:
             with pytest.raises(InputError, match="nope.ply"):
                 logger.log_mesh(tmp_path / "nope.ply")
+
+    def test_serve_on_a_busy_port(self):
+        with socket.socket() as busy:
+            busy.bind(("0.0.0.0", 0))
+            busy.listen()
+            port = busy.getsockname()[1]
+            with pytest.raises(InputError, match=f"--rerun serve: the gRPC port {port} is not free"):
+                rv.RerunLogger(f"serve:{port}")
 
     def test_unknown_frame_type(self, tmp_path):
         with rv.RerunLogger(f"save:{tmp_path / 'u.rrd'}") as logger:
