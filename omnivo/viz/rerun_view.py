@@ -57,8 +57,6 @@ from omnivo.errors import InputError
 from omnivo.geometry.poses import transform_points
 from omnivo.viz import colormaps
 
-MODES = ("spawn", "serve", "save")
-"""Kinds of ``mode``: ``spawn``, ``serve[:PORT]``, ``save:PATH.rrd``."""
 MODE_HELP = "spawn | serve[:PORT] | save:PATH.rrd"
 RRD_SUFFIX = ".rrd"
 WEB_PORT = 9090
@@ -82,9 +80,9 @@ MAP_MESH = "world/map/mesh"
 IMAGE_NAMES = ("top", "bottom", "disparity", "depth", "uncertainty", "cubemap")
 """Image entities ``images/<name>``, in the order of the blueprint's grid."""
 CUBEMAP = "images/cubemap"
-CUBEMAP_INLIERS = "images/cubemap/inliers"
-CUBEMAP_OUTLIERS = "images/cubemap/outliers"
-CUBEMAP_FLOW = "images/cubemap/flow"
+CUBEMAP_INLIERS = f"{CUBEMAP}/inliers"
+CUBEMAP_OUTLIERS = f"{CUBEMAP}/outliers"
+CUBEMAP_FLOW = f"{CUBEMAP}/flow"
 STATS = "stats"
 STAT_NAMES = ("matches", "inliers")
 FRAME_LOG = "log/frames"
@@ -128,7 +126,7 @@ class RerunConfig:
 
 @dataclass(frozen=True)
 class RerunMode:
-    """A parsed ``mode`` string: kind in :data:`MODES`, the .rrd path (save) or gRPC port (serve)."""
+    """A parsed ``mode`` string: kind ``spawn``, ``serve`` or ``save``; the .rrd path (save) or gRPC port (serve)."""
 
     kind: str
     path: Path | None = None
