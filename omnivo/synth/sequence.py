@@ -24,6 +24,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.calib import Calib
+from ..io.images import read_rgb
 from ..io.sequence import SequenceWriter
 from .pairs import check_size
 from .render import (Camera, RenderConfig, camera_image, draw_camera, exposure, pair_ground_truth, render_view,
@@ -174,17 +175,21 @@ def write_scene_mesh(path: Path, scene: Scene) -> None:
     o3d.io.write_triangle_mesh(str(path), mesh, write_ascii=False, compressed=False, print_progress=False)
 
 
-def _to_jpeg(root: Path, quality: int) -> None:
-    """Re-encode top/ and bottom/ PNGs as JPEG (SequenceWriter writes PNG)."""
+def encode_jpeg(rgb: np.ndarray, quality: int) -> bytes:
+    """JPEG bytes of an (H, W, 3) uint8 RGB image (OpenCV's encoder, fixed settings)."""
     import cv2
 
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise InputError("JPEG encoding failed")
+    return buf.tobytes()
+
+
+def _to_jpeg(root: Path, quality: int) -> None:
+    """Re-encode top/ and bottom/ PNGs as JPEG (SequenceWriter writes PNG)."""
     for sub in ("top", "bottom"):
         for png in sorted((root / sub).glob("*.png")):
-            img = cv2.imread(str(png), cv2.IMREAD_COLOR)
-            ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
-            if not ok:
-                raise InputError(f"{png}: JPEG encoding failed")
-            png.with_suffix(".jpg").write_bytes(buf.tobytes())
+            png.with_suffix(".jpg").write_bytes(encode_jpeg(read_rgb(png), quality))
             png.unlink()
 
 

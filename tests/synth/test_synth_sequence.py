@@ -1,6 +1,7 @@
 import json
 from pathlib import Path
 
+import cv2
 import numpy as np
 import open3d as o3d
 import pytest
@@ -9,8 +10,8 @@ from omnivo.errors import InputError
 from omnivo.geometry.erp import ray_grid
 from omnivo.io.images import read_rgb
 from omnivo.io.sequence import open_sequence
-from omnivo.synth.sequence import (META_FILE, SequenceConfig, config_from_settings, generate_sequence,
-                                   plan_sequence, render_frame)
+from omnivo.synth.sequence import (META_FILE, SequenceConfig, config_from_settings, encode_jpeg,
+                                   generate_sequence, plan_sequence, render_frame)
 
 from synth_helpers import small
 
@@ -84,6 +85,6 @@ def test_sample_first_frame_regenerates():
     np.testing.assert_allclose(plan.trajectory.poses[0], seq.gt_poses[0], atol=1e-6)
     f = render_frame(cfg, plan, 0)
     for cam in ("top", "bottom"):
-        stored = getattr(seq[0], cam).astype(np.float32)
-        diff = np.abs(f[cam].astype(np.float32) - stored)
-        assert diff.mean() < 2.0, (cam, diff.mean())  # JPEG re-encoding only
+        again = cv2.imdecode(np.frombuffer(encode_jpeg(f[cam], cfg.jpeg_quality), np.uint8), cv2.IMREAD_COLOR)
+        diff = np.abs(again[..., ::-1].astype(np.float32) - getattr(seq[0], cam).astype(np.float32))
+        assert diff.mean() < 0.5, (cam, diff.mean())  # 0 with the same JPEG library
