@@ -21,13 +21,13 @@ import math
 import typing
 from collections import OrderedDict
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any, ClassVar
 
 import numpy as np
 
 from ..errors import ConfigError, InputError
-from ..geometry.erp import fov_radians
-from ..geometry.spherical_stereo import disparity_px_to_depth
+from ..geometry.erp import fov_radians, lat_range, polar_angle_rows
 
 MAX_CACHED_GEOMETRIES = 4
 """Lookup-table sets kept per matcher (one per distinct image geometry seen recently)."""
@@ -56,14 +56,29 @@ class StereoResult:
         Pixels whose disparity gives no finite positive depth are made invalid too.
         """
         valid = np.asarray(valid, bool) & np.isfinite(disparity) & (disparity > 0)
-        depth = disparity_px_to_depth(np.where(valid, disparity, 0.0), baseline, fov_deg)
-        valid &= depth > 0
+        depth = radial_depth(np.where(valid, disparity, 1.0).astype(np.float32), baseline, fov_deg)
+        valid &= np.isfinite(depth) & (depth > 0)
         return cls(
             disparity=np.where(valid, disparity, 0.0).astype(np.float32),
             depth=np.where(valid, depth, 0.0).astype(np.float32),
             uncertainty=np.where(valid, uncertainty, np.inf).astype(np.float32),
             valid=valid,
         )
+
+
+@lru_cache(maxsize=MAX_CACHED_GEOMETRIES)
+def _row_trig(height: int, fov_deg) -> tuple[np.ndarray, np.ndarray, float]:
+    """(sin θ, cos θ) of the rows as (H, 1), and radians per disparity pixel."""
+    theta = polar_angle_rows(height, fov_deg)
+    return np.sin(theta)[:, None], np.cos(theta)[:, None], lat_range(fov_deg) / height
+
+
+def radial_depth(disparity_px: np.ndarray, baseline: float, fov_deg=None) -> np.ndarray:
+    """``r = B · (sin θ / tan d − cos θ)`` (float32) of an (H, W) disparity map > 0 (px) with cached row
+    trigonometry: the per-frame fast path of ``geometry.spherical_stereo.disparity_px_to_depth``.
+    Negative values mean no valid depth."""
+    sin_t, cos_t, rad_per_px = _row_trig(disparity_px.shape[0], fov_deg)
+    return (baseline * (sin_t / np.tan(disparity_px * rad_per_px) - cos_t)).astype(np.float32)
 
 
 @dataclass(frozen=True)
@@ -141,6 +156,11 @@ def _coerce(backend: str, f: dataclasses.Field, hint, value):
         if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
             raise ConfigError(f"{backend} config '{f.name}': expected a number, got {value!r}")
         return float(value)
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)) or not all(
+                isinstance(x, (int, float, np.number)) and not isinstance(x, bool) for x in value):
+            raise ConfigError(f"{backend} config '{f.name}': expected a list of numbers, got {value!r}")
+        return tuple(float(x) for x in value)
     if hint is str or origin is typing.Literal:
         allowed = typing.get_args(hint)
         if not isinstance(value, str) or (allowed and value not in allowed):

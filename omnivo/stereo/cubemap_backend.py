@@ -5,8 +5,9 @@ images to cubemap faces and run pinhole stereo on each face pair. For a side fac
 back, left) the face y axis is the camera's y axis, so the top face camera sits at (0, −B, 0) in
 the bottom face frame: a vertical-baseline pinhole pair whose bottom pixel (x, y) sees a point at
 depth Z along the face axis in the top face at (x, y + f·B/Z) — columns are the epipolar lines,
-exactly as for the ERP, and the same matcher (:mod:`.matching`: rotated SGBM, hole filling,
-Gauss-Newton refinement, median) applies. The face canvases are extended below the face by the
+exactly as for the ERP, and the same matcher (:mod:`.matching`: gain normalisation, rotated SGBM,
+hole filling, guided filter, Gauss-Newton refinement, median, evidence-based uncertainty) applies
+(the ``sgbm`` backend's coarse range search and two-scale fusion are spherical-only). The face canvases are extended below the face by the
 search range (and around by ``context_pad``) so that pixels near the face's bottom edge can be
 matched and blocks at the face edges see real neighbours.
 
@@ -34,7 +35,8 @@ from ..geometry.erp import ray_grid, ray_to_pixel
 from ..geometry.resample import ErpSampler
 from ..geometry.spherical_stereo import ddepth_ddisparity_px, depth_to_disparity_px
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
-from .matching import (MatchingConfig, create_sgbm, fill_holes_along_columns, num_disparities, postprocess,
+from .matching import (Evidence, MatchingConfig, box, create_sgbm, epipolar_gradient, fill_holes_along_columns,
+                       grey_pair, guided_filter, num_disparities, photometric_residual, postprocess,
                        refine_subpixel, rotate_ccw, rotate_cw, sgbm_disparity, uncertainty_from_evidence)
 
 SIDE_FACES = (0, 1, 2, 3)
@@ -128,7 +130,7 @@ class CubemapMatcher(StereoMatcher):
         return CubemapTables(
             face=face, sampler=sampler, crop=(slice(p, p + n), slice(p, p + n)),
             map_x=fx.astype(np.float32), map_y=fy.astype(np.float32), ray_norm=ray_norm,
-            max_disp=max_disp + 1.0,
+            max_disp=(max_disp + 1.0).astype(np.float32),
             erp_map_x=np.where(inside, ex + 1, 0).astype(np.float32),
             erp_map_y=np.where(inside, ey + 1 + side * (n + 2), 0).astype(np.float32),
             erp_inside=inside, matcher=create_sgbm(cfg, ndisp))
@@ -136,18 +138,22 @@ class CubemapMatcher(StereoMatcher):
     def _match_face(self, rot_b: np.ndarray, rot_t: np.ndarray, tables: CubemapTables):
         """One rotated face pair → (pinhole disparity (N, N), valid, σ_pin) on the face proper."""
         cfg = self.config
-        disp, valid = sgbm_disparity(rotate_ccw(tables.matcher.compute(rot_b, rot_t)))
+        disp, sgbm_ok = sgbm_disparity(rotate_ccw(tables.matcher.compute(rot_b, rot_t)))
         bottom = rotate_ccw(rot_b)[tables.crop].astype(np.float32)
         top = rotate_ccw(rot_t).astype(np.float32)
-        disp, valid = disp[tables.crop], valid[tables.crop] & (disp[tables.crop] <= tables.max_disp)
-        disp, filled, spread = fill_holes_along_columns(disp, valid)
-        valid |= filled
-        refinement = None
+        disp, sgbm_ok = disp[tables.crop], sgbm_ok[tables.crop] & (disp[tables.crop] <= tables.max_disp)
+        disp, filled, spread = fill_holes_along_columns(disp, sgbm_ok)
+        valid = sgbm_ok | filled
+        if cfg.guided_radius:
+            disp = guided_filter(bottom / 255.0, disp, cfg.guided_radius, cfg.guided_eps)
         if cfg.refine_iterations:
-            refinement = refine_subpixel(bottom, top, disp, tables.map_x, tables.map_y, cfg)
-            disp = refinement.disparity
+            disp = refine_subpixel(bottom, top, disp, tables.map_x, tables.map_y, cfg)
         disp = np.clip(postprocess(disp, cfg), 0.0, tables.max_disp)
-        return disp, valid & (disp > 0), uncertainty_from_evidence(disp, refinement, spread, cfg)
+        evidence = Evidence(
+            disparity=disp, unmatched=~sgbm_ok, texture=box(epipolar_gradient(bottom) ** 2, cfg.refine_window),
+            residual=photometric_residual(bottom, top, disp, tables.map_x, tables.map_y, cfg.refine_window),
+            fill_spread=spread, scale_disagreement=np.zeros_like(disp))
+        return disp, valid & (disp > 0), uncertainty_from_evidence(evidence, cfg)
 
     def _to_erp(self, faces: np.ndarray, tables: CubemapTables) -> np.ndarray:
         """(4, N, N[, C]) float32 face maps → (H, W[, C]) ERP maps (bilinear)."""
@@ -156,8 +162,7 @@ class CubemapMatcher(StereoMatcher):
                          borderMode=cv2.BORDER_REPLICATE)
 
     def match(self, top, bottom, rig, tables: CubemapTables) -> StereoResult:
-        grey_b = tables.sampler(cv2.cvtColor(bottom, cv2.COLOR_RGB2GRAY))
-        grey_t = tables.sampler(cv2.cvtColor(top, cv2.COLOR_RGB2GRAY))
+        grey_t, grey_b = (tables.sampler(g) for g in grey_pair(top, bottom, self.config))
         f = tables.face.focal
         inv_depth, weight, sigma_pin_rel = [], [], []
         for rb, rt in zip(grey_b, grey_t):

@@ -35,8 +35,14 @@ SGBM_MODES = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "hh": cv2.STEREO_SGBM_MODE_HH,
 REFINE_EPS = 1e-3
 """Regulariser of the Gauss-Newton normal equation (grey levels² per pixel): no step on flat image."""
 
-SPREAD_WINDOW = 3
-"""Window (px) of the local disparity spread used by the uncertainty."""
+UNCERTAINTY_CAP_PX = 1000.0
+"""Largest uncertainty reported (px)."""
+
+CALIBRATION_OFFSET_PX = 0.3
+"""The uncertainty model is fitted to log(|error| + this) (px)."""
+
+GAUSSIAN_MEDIAN_ABS = 0.6745
+"""Median of |x| for x ~ N(0, 1): the calibrated σ makes median |error| / σ equal to this."""
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,7 @@ class MatchingConfig:
     BACKEND: ClassVar[str] = "matching"
     """Backend name used in config error messages."""
 
-    min_depth: float = 0.5
+    min_depth: float = 0.25
     """Nearest radial depth searched (m); with the baseline it sets the disparity range."""
     mode: Literal["3way", "sgbm", "hh4", "hh"] = "3way"
     """OpenCV SGBM variant (``3way`` is the fastest and runs in parallel)."""
@@ -56,8 +62,8 @@ class MatchingConfig:
     """SGBM penalty for ±1 disparity changes, per block pixel (multiplied by block_size²)."""
     p2: int = 32
     """SGBM penalty for larger disparity changes, per block pixel (multiplied by block_size²)."""
-    uniqueness_ratio: int = 5
-    """SGBM uniqueness margin (%)."""
+    uniqueness_ratio: int = 15
+    """SGBM uniqueness margin (%); ambiguous matches are dropped and filled from their neighbours."""
     lr_max_diff: int = 1
     """Left-right consistency tolerance (integer px); ≤ 0 disables the check."""
     pre_filter_cap: int = 31
@@ -66,18 +72,31 @@ class MatchingConfig:
     """Largest blob (px) removed as a speckle; 0 disables."""
     speckle_range: int = 2
     """Disparity variation (px) within one speckle blob."""
+    gain_normalise: bool = True
+    """Scale the top image's grey levels to the bottom image's mean (cameras differ in gain)."""
+    guided_radius: int = 4
+    """Radius (px) of the guided filter that snaps disparity edges to image edges (0 = off)."""
+    guided_eps: float = 1e-3
+    """Guided-filter regulariser (guide in [0, 1]): larger smooths across weaker image edges."""
     refine_iterations: int = 2
     """Gauss-Newton sub-pixel steps (0 keeps SGBM's own sub-pixel estimate)."""
     refine_window: int = 5
     """Side of the square window of the sub-pixel refinement (odd)."""
     refine_max_step: float = 1.0
     """Largest accepted refinement step (px); larger steps are discarded as failures."""
+    refine_min_texture: float = 30.0
+    """Refinement steps are taken only where the windowed mean squared epipolar gradient of the
+    warped top image exceeds this (grey levels² per px²); elsewhere the step would fit noise."""
     median_size: int = 3
     """Median filter on the refined disparity (3 or 5; 0/1 = off)."""
-    uncertainty_floor: float = 0.05
-    """Smallest uncertainty (px) before scaling."""
-    uncertainty_scale: float = 1.0
-    """Global factor of the uncertainty (calibration)."""
+    uncertainty_floor: float = 0.02
+    """Smallest uncertainty reported (px)."""
+    uncertainty_weights: tuple[float, ...] = (0.6045, -0.1106, 0.6202, -0.7903, 0.2189, -0.0839, 0.0215, 0.0454,
+                                              0.1360, 1.2226)
+    """Weights of the log-linear uncertainty model, one per :data:`EVIDENCE_FEATURES` entry (fitted by
+    ``tools/calibrate_stereo_uncertainty.py`` on 60 tuning pairs: ``omnivo synth pairs --count 60 --seed 1000``)."""
+    uncertainty_bias: float = -0.8007
+    """Bias of the log-linear uncertainty model (log px; same fit, median |error| / σ = 0.6745)."""
 
     def __post_init__(self):
         b = self.BACKEND
@@ -87,8 +106,12 @@ class MatchingConfig:
         require(b, self.refine_window % 2 == 1, "refine_window", "must be odd")
         require(b, self.median_size in (0, 1, 3, 5), "median_size", "must be 0, 1, 3 or 5")
         require(b, self.refine_iterations >= 0, "refine_iterations", "must be ≥ 0")
-        require(b, self.uncertainty_scale > 0 and self.uncertainty_floor > 0, "uncertainty_scale",
-                "uncertainty_scale and uncertainty_floor must be > 0")
+        require(b, self.guided_radius >= 0, "guided_radius", "must be ≥ 0")
+        require(b, self.guided_eps > 0, "guided_eps", "must be > 0")
+        require(b, self.uncertainty_floor > 0, "uncertainty_floor", "must be > 0")
+        require(b, len(self.uncertainty_weights) == len(EVIDENCE_FEATURES), "uncertainty_weights",
+                f"needs {len(EVIDENCE_FEATURES)} numbers ({', '.join(EVIDENCE_FEATURES)})")
+        object.__setattr__(self, "uncertainty_weights", tuple(float(w) for w in self.uncertainty_weights))
 
 
 def num_disparities(max_disparity: float) -> int:
@@ -134,9 +157,9 @@ def fill_holes_along_columns(disparity: np.ndarray, valid: np.ndarray, rows: np.
     d_below = np.where(below < h, disparity[np.minimum(below, h - 1), cols], inf)
     fill = np.minimum(d_above, d_below)
     to_fill = ~ok & rows[:, None] & np.isfinite(fill)
-    both = np.isfinite(d_above) & np.isfinite(d_below)
-    spread = np.where(to_fill & both, np.abs(d_above - d_below), 0.0).astype(np.float32)
-    return np.where(to_fill, fill, disparity).astype(np.float32), to_fill, spread
+    both = to_fill & np.isfinite(d_above) & np.isfinite(d_below)
+    spread = np.where(both, np.abs(np.where(both, d_above, 0) - np.where(both, d_below, 0)), 0.0)
+    return np.where(to_fill, fill, disparity).astype(np.float32), to_fill, spread.astype(np.float32)
 
 
 def box(img: np.ndarray, size: int) -> np.ndarray:
@@ -149,43 +172,66 @@ def epipolar_gradient(img: np.ndarray) -> np.ndarray:
     return cv2.Sobel(img, cv2.CV_32F, 0, 1, ksize=1, scale=0.5, borderType=cv2.BORDER_REFLECT)
 
 
-@dataclass
-class Refinement:
-    """Output of :func:`refine_subpixel`; maps (H, W) float32.
-
-    disparity: refined; hessian: windowed mean of g² (g = epipolar gradient of the warped top image:
-    texture, the curvature of the SSD cost); residual: windowed mean of e² (zero-mean photometric
-    error at the solution); step: refined − input.
-    """
-
-    disparity: np.ndarray
-    hessian: np.ndarray
-    residual: np.ndarray
-    step: np.ndarray
+def _zero_mean_error(bottom_zm: np.ndarray, warped_top: np.ndarray, window: int) -> np.ndarray:
+    return (warped_top - box(warped_top, window)) - bottom_zm
 
 
 def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, map_x: np.ndarray,
-                    map_y: np.ndarray, cfg: MatchingConfig) -> Refinement:
-    """Gauss-Newton steps on the windowed zero-mean SSD along the epipolar line (y).
+                    map_y: np.ndarray, cfg: MatchingConfig) -> np.ndarray:
+    """Gauss-Newton steps on the windowed zero-mean SSD along the epipolar line (y) → refined disparity.
 
     bottom: (H, W) float32 grey reference; top: (H', W') float32 grey (may extend beyond the bottom
     image, e.g. a taller face canvas); disparity: (H, W); map_x, map_y: (H, W) float32 positions of the
-    bottom pixels in ``top`` at zero disparity. Steps larger than ``cfg.refine_max_step`` are refused.
+    bottom pixels in ``top`` at zero disparity. A step is taken only where the windowed mean squared
+    gradient (the SSD cost's curvature) exceeds ``cfg.refine_min_texture`` and it is at most
+    ``cfg.refine_max_step``.
     """
     k = cfg.refine_window
     bottom_zm = bottom - box(bottom, k)
     stacked = np.dstack([top, epipolar_gradient(top)])
     d = disparity
-    hess = resid = np.zeros_like(d)
     for _ in range(cfg.refine_iterations):
         warped = cv2.remap(stacked, map_x, map_y + d, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        t, g = warped[..., 0], warped[..., 1]
-        e = (t - box(t, k)) - bottom_zm
+        g = warped[..., 1]
+        e = _zero_mean_error(bottom_zm, warped[..., 0], k)
         hess = box(g * g, k)
         step = -box(g * e, k) / (hess + REFINE_EPS)
-        d = np.where(np.abs(step) <= cfg.refine_max_step, d + step, d)
-        resid = box(e * e, k)
-    return Refinement(d.astype(np.float32), hess, resid, (d - disparity).astype(np.float32))
+        take = (np.abs(step) <= cfg.refine_max_step) & (hess > cfg.refine_min_texture)
+        d = np.where(take, d + step, d)
+    return d.astype(np.float32)
+
+
+def photometric_residual(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, map_x: np.ndarray,
+                         map_y: np.ndarray, window: int) -> np.ndarray:
+    """Windowed mean squared zero-mean difference between the bottom and the warped top image, (H, W)."""
+    warped = cv2.remap(top, map_x, map_y + disparity, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    e = _zero_mean_error(bottom - box(bottom, window), warped, window)
+    return box(e * e, window)
+
+
+def grey_pair(top: np.ndarray, bottom: np.ndarray, cfg: MatchingConfig) -> tuple[np.ndarray, np.ndarray]:
+    """RGB pair → uint8 grey (top, bottom); with ``gain_normalise`` the top is scaled to the bottom's mean."""
+    grey_t = cv2.cvtColor(top, cv2.COLOR_RGB2GRAY)
+    grey_b = cv2.cvtColor(bottom, cv2.COLOR_RGB2GRAY)
+    if cfg.gain_normalise:
+        mean_t = float(grey_t.mean())
+        if mean_t > 0:
+            grey_t = cv2.convertScaleAbs(grey_t, alpha=float(grey_b.mean()) / mean_t)
+    return grey_t, grey_b
+
+
+def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float) -> np.ndarray:
+    """He et al.'s guided filter: ``src`` (H, W) filtered with the edges of ``guide`` (H, W), float32.
+
+    Locally src ≈ a · guide + b over (2r+1)² windows: flat guide regions are averaged, and a
+    disparity step next to an image edge moves onto the edge.
+    """
+    size = 2 * radius + 1
+    mean_i, mean_p = box(guide, size), box(src, size)
+    var_i = box(guide * guide, size) - mean_i * mean_i
+    a = (box(guide * src, size) - mean_i * mean_p) / (var_i + eps)
+    b = mean_p - a * mean_i
+    return box(a, size) * guide + box(b, size)
 
 
 def postprocess(disparity: np.ndarray, cfg: MatchingConfig) -> np.ndarray:
@@ -193,23 +239,95 @@ def postprocess(disparity: np.ndarray, cfg: MatchingConfig) -> np.ndarray:
     return cv2.medianBlur(disparity, cfg.median_size) if cfg.median_size > 1 else disparity
 
 
-def uncertainty_from_evidence(disparity: np.ndarray, refinement: Refinement | None, fill_spread: np.ndarray,
-                              cfg: MatchingConfig) -> np.ndarray:
-    """Disparity standard deviation (px) from the matching evidence, (H, W) float32.
+@dataclass
+class Evidence:
+    """Per-pixel matching evidence, (H, W) maps on the reference grid.
 
-    σ = scale · sqrt(floor² + s²/(N·ḡ²) + spread² + step² + fill²): the Gauss-Newton covariance of the
-    refinement (photometric residual s² over the windowed squared epipolar gradient ḡ² of N pixels:
-    texture and cost curvature), the local disparity spread (discontinuities), the refinement step
-    (disagreement between SGBM and the refined cost minimum) and, for pixels filled after failing the
-    left-right check, the disagreement of the two neighbours used.
+    disparity: final (px); unmatched: pixels SGBM left invalid (uniqueness or left-right check,
+    speckles, range) before hole filling; texture: windowed mean squared epipolar gradient of the
+    reference image (grey levels²/px²); residual: :func:`photometric_residual` at the final disparity;
+    fill_spread: |above − below| of the two neighbours a filled pixel was chosen from; scale_disagreement:
+    |full − half-resolution estimate| (px; zeros when only one scale is matched).
     """
-    var = np.full_like(disparity, cfg.uncertainty_floor ** 2) + fill_spread ** 2
-    if refinement is not None:
-        n = cfg.refine_window * cfg.refine_window
-        var += refinement.residual / (n * refinement.hessian + REFINE_EPS) + refinement.step ** 2
-    mean = box(disparity, SPREAD_WINDOW)
-    var += np.maximum(box(disparity * disparity, SPREAD_WINDOW) - mean * mean, 0.0)
-    return (cfg.uncertainty_scale * np.sqrt(var)).astype(np.float32)
+
+    disparity: np.ndarray
+    unmatched: np.ndarray
+    texture: np.ndarray
+    residual: np.ndarray
+    fill_spread: np.ndarray
+    scale_disagreement: np.ndarray
+
+
+EVIDENCE_FEATURES = ("log_disparity", "log_disparity_sq", "unmatched_share", "unmatched_share_sq",
+                     "disparity_spread", "log_texture", "log_residual", "log_fill_spread",
+                     "log_scale_disagreement", "unmatched_share_wide")
+"""Features of the uncertainty model, in the order of ``MatchingConfig.uncertainty_weights``:
+log(1 + d) and its square; the share of unmatched pixels in the EVIDENCE_WINDOW neighbourhood and
+its square; the standard deviation of the disparity there; log(1 + texture); log(1 + residual);
+log(FEATURE_OFFSET_PX + fill spread); log(FEATURE_OFFSET_PX + mean scale disagreement there); the
+share of unmatched pixels in the EVIDENCE_WIDE_WINDOW neighbourhood."""
+
+EVIDENCE_WINDOW = 7
+"""Neighbourhood (px) of the share, spread and disagreement features."""
+
+EVIDENCE_WIDE_WINDOW = 31
+"""Neighbourhood (px) of the wide unmatched share (large holes: big texture-less areas)."""
+
+FEATURE_OFFSET_PX = 0.05
+"""Offset inside the logs of px-valued features (they are often 0)."""
+
+
+def evidence_features(ev: Evidence) -> list[np.ndarray]:
+    """The :data:`EVIDENCE_FEATURES` of every pixel: a list of (H, W) float32 maps."""
+    k = EVIDENCE_WINDOW
+    log_d = np.log1p(np.maximum(ev.disparity, 0.0))
+    share = box(ev.unmatched.astype(np.float32), k)
+    mean = box(ev.disparity, k)
+    spread = np.sqrt(np.maximum(box(ev.disparity * ev.disparity, k) - mean * mean, 0.0))
+    return [log_d, log_d * log_d, share, share * share, spread, np.log1p(ev.texture), np.log1p(ev.residual),
+            np.log(FEATURE_OFFSET_PX + ev.fill_spread), np.log(FEATURE_OFFSET_PX + box(ev.scale_disagreement, k)),
+            box(ev.unmatched.astype(np.float32), EVIDENCE_WIDE_WINDOW)]
+
+
+def uncertainty_from_features(features: list[np.ndarray], cfg: MatchingConfig) -> np.ndarray:
+    """Disparity standard deviation (px) from :func:`evidence_features` → (H, W) float32.
+
+    A log-linear model: σ = exp(bias + Σ wᵢ · featureᵢ) (:data:`EVIDENCE_FEATURES`), clipped to
+    [uncertainty_floor, UNCERTAINTY_CAP_PX]. The weights and bias are fitted on tuning pairs by
+    ``tools/calibrate_stereo_uncertainty.py``: least squares on log(|error| + CALIBRATION_OFFSET_PX),
+    then the bias shifted so that median |error| / σ = GAUSSIAN_MEDIAN_ABS (0.6745, as for a Gaussian).
+    """
+    log_sigma = np.full(features[0].shape, cfg.uncertainty_bias, np.float32)
+    for w, f in zip(cfg.uncertainty_weights, features):
+        if w:
+            log_sigma += np.float32(w) * f
+    return np.clip(np.exp(log_sigma), cfg.uncertainty_floor, UNCERTAINTY_CAP_PX).astype(np.float32)
+
+
+def uncertainty_from_evidence(ev: Evidence, cfg: MatchingConfig) -> np.ndarray:
+    """:func:`uncertainty_from_features` of :func:`evidence_features` of ``ev``."""
+    return uncertainty_from_features(evidence_features(ev), cfg)
+
+
+@dataclass(frozen=True)
+class ColumnPadding:
+    """Pad maps left and right before window filters: wrapped around for a 360° ERP (the longitude
+    seam has no border, so filters near it see the real neighbours), replicated otherwise."""
+
+    pad: int
+    wrap: bool
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        """(H, W[, C]) → (H, W + 2·pad[, C]) (bool maps come back as bool)."""
+        if not self.pad:
+            return x
+        src = x.view(np.uint8) if x.dtype == np.bool_ else x
+        out = cv2.copyMakeBorder(src, 0, 0, self.pad, self.pad, cv2.BORDER_WRAP if self.wrap else cv2.BORDER_REPLICATE)
+        return out.view(np.bool_) if x.dtype == np.bool_ else out
+
+    def crop(self, x: np.ndarray) -> np.ndarray:
+        """Inverse of :meth:`apply`."""
+        return np.ascontiguousarray(x[:, self.pad:x.shape[1] - self.pad]) if self.pad else x
 
 
 def rotate_cw(img: np.ndarray) -> np.ndarray:

@@ -24,7 +24,7 @@ Pipeline (on the bottom-referenced ERP grid unless said; shared steps in :mod:`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -32,11 +32,24 @@ import numpy as np
 from ..geometry.erp import fov_radians, is_full_sphere, lat_range, polar_angle_rows
 from ..geometry.spherical_stereo import depth_to_disparity
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
-from .matching import (MatchingConfig, create_sgbm, fill_holes_along_columns, num_disparities, postprocess,
-                       refine_subpixel, sgbm_disparity, uncertainty_from_evidence)
+from .matching import (ColumnPadding, Evidence, MatchingConfig, box, create_sgbm, epipolar_gradient, fill_holes_along_columns,
+                       evidence_features, grey_pair, guided_filter, num_disparities, photometric_residual,
+                       postprocess, refine_subpixel, sgbm_disparity, uncertainty_from_features)
 
 RANGE_TOLERANCE_PX = 1.0
 """Disparities up to this much above a row's ``min_depth`` limit are kept (sub-pixel slack)."""
+
+COARSE_BLOCK_SIZE = 3
+"""SGBM block at the coarser scales (their pixels are already 2^scale wide)."""
+
+FUSION_SCALE = 1
+"""Pyramid scale of the second estimate used on low-texture pixels (half resolution)."""
+
+FUSION_AGREEMENT_PX = 1.0
+"""The scales agree when they differ by less than this (full-resolution px)."""
+
+FILTER_PAD = 16
+"""Columns added on each side (wrapped for 360° images) before the window filters at full resolution."""
 
 
 @dataclass(frozen=True)
@@ -51,12 +64,25 @@ class SgbmConfig(MatchingConfig):
     """Columns wrapped across the longitude seam on each side (360° images)."""
     pole_pad: int = 8
     """Rows continued over the zenith and, beyond the search range, over the nadir."""
+    coarse_levels: int = 2
+    """Pyramid levels down of the range-finding pass (0 = always search min_depth's full range)."""
+    coarse_percentile: float = 99.5
+    """The full-resolution search stops at this percentile of the coarse disparities …"""
+    coarse_margin: float = 8.0
+    """… plus this margin (full-resolution px), capped by min_depth's range."""
+    fusion_texture: float = 10.0
+    """Low-texture pixels (windowed mean squared epipolar gradient ≤ this, grey levels²/px²) take the
+    half-resolution estimate where the two scales disagree (0 = single scale)."""
 
     def __post_init__(self):
         super().__post_init__()
         require("sgbm", 0 <= self.polar_margin_deg < 90, "polar_margin_deg", "must be in [0, 90)")
         require("sgbm", self.seam_pad >= 0, "seam_pad", "must be ≥ 0")
         require("sgbm", self.pole_pad >= 0, "pole_pad", "must be ≥ 0")
+        require("sgbm", 0 <= self.coarse_levels <= 4, "coarse_levels", "must be in [0, 4]")
+        require("sgbm", 50 <= self.coarse_percentile <= 100, "coarse_percentile", "must be in [50, 100]")
+        require("sgbm", self.coarse_margin >= 0, "coarse_margin", "must be ≥ 0")
+        require("sgbm", self.fusion_texture >= 0, "fusion_texture", "must be ≥ 0")
 
 
 def max_disparity_rows(rig: RigGeometry, min_depth: float) -> np.ndarray:
@@ -114,15 +140,86 @@ def pad_rotation(rig: RigGeometry, seam_pad: int, pad_zenith: int, pad_nadir: in
 
 
 @dataclass
-class SgbmTables:
-    """Geometry lookup tables of one rig (cached per (H, W, fov, baseline))."""
+class SgbmLevel:
+    """SGBM with a given disparity count on one image size, and its rotation/padding gather table."""
 
     pad: PadRotation
-    max_disp_rows: np.ndarray  # (H, 1) float32: row limit incl. RANGE_TOLERANCE_PX
-    rows_ok: np.ndarray  # (H,) bool
-    map_x: np.ndarray  # (H, W) float32 column index grid
-    map_y: np.ndarray  # (H, W) float32 row index grid
     matcher: cv2.StereoSGBM
+    height: int
+    width: int
+
+    def compute(self, grey_t: np.ndarray, grey_b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Grey pair → (disparity px (H, W) float32, SGBM-valid bool) on the ERP grid."""
+        raw = self.matcher.compute(self.pad.apply(grey_b), self.pad.apply(grey_t))
+        return sgbm_disparity(self.pad.crop(raw, self.height, self.width))
+
+
+@dataclass
+class ScaleTables:
+    """Lookup tables of the rig at one pyramid scale (``scale`` levels down from full resolution).
+
+    ``levels`` maps (scale, disparity count) to an :class:`SgbmLevel`, filled on demand and shared by
+    all rigs of a matcher with the same image geometry (an SGBM level does not depend on the baseline,
+    which may change from pair to pair); the coarse pass picks the count per frame, a multiple of 16,
+    so only a few ever exist.
+    """
+
+    scale: int
+    rig: RigGeometry
+    cfg: SgbmConfig
+    max_disp_rows: np.ndarray  # (h, 1) float32: the rows' min_depth limit + RANGE_TOLERANCE_PX
+    rows_ok: np.ndarray  # (h,) bool
+    columns: ColumnPadding  # for the window filters at this scale
+    levels: dict[tuple[int, int], SgbmLevel]
+
+    def level(self, ndisp: int) -> SgbmLevel:
+        key = (self.scale, ndisp)
+        if key not in self.levels:
+            s = 2 ** self.scale
+            pad = pad_rotation(self.rig, max(1, self.cfg.seam_pad // s), max(1, self.cfg.pole_pad // s),
+                               ndisp + max(1, self.cfg.pole_pad // s))
+            self.levels[key] = SgbmLevel(pad, create_sgbm(self.cfg, ndisp), self.rig.height, self.rig.width)
+        return self.levels[key]
+
+    def dense(self, grey_t: np.ndarray, grey_b: np.ndarray, ndisp: int):
+        """SGBM → per-row range check → hole filling → guided filter, at this scale.
+
+        Returns (disparity (h, w) float32 in this scale's px, valid, SGBM-valid, fill spread).
+        """
+        disp, sgbm_ok = self.level(ndisp).compute(grey_t, grey_b)
+        sgbm_ok &= disp <= self.max_disp_rows
+        disp, filled, spread = fill_holes_along_columns(disp, sgbm_ok, self.rows_ok)
+        valid = (sgbm_ok | filled) & self.rows_ok[:, None]
+        disp = np.where(valid, disp, 0.0).astype(np.float32)
+        if self.cfg.guided_radius:
+            radius = max(1, self.cfg.guided_radius // 2 ** self.scale)
+            cols = self.columns
+            guide = cols.apply(grey_b.astype(np.float32) / 255.0)
+            disp = cols.crop(guided_filter(guide, cols.apply(disp), radius, self.cfg.guided_eps))
+        return disp, valid, sgbm_ok, spread
+
+
+def scale_tables(rig: RigGeometry, cfg: SgbmConfig, scale: int, levels: dict) -> ScaleTables:
+    """:class:`ScaleTables` of ``rig`` downsampled ``scale`` times by 2 (cv2.pyrDown sizes); ``cfg`` is
+    the scale's config, ``levels`` the SGBM level cache shared by rigs of this image geometry."""
+    h, w = rig.height, rig.width
+    for _ in range(scale):
+        h, w = (h + 1) // 2, (w + 1) // 2
+    small = RigGeometry(h, w, rig.fov_deg, rig.baseline)
+    dmax = max_disparity_rows(small, cfg.min_depth)
+    columns = ColumnPadding(max(1, FILTER_PAD // 2 ** scale), is_full_sphere(rig.fov_deg))
+    return ScaleTables(scale=scale, rig=small, cfg=cfg, max_disp_rows=(dmax[:, None] + RANGE_TOLERANCE_PX).astype(np.float32),
+                       rows_ok=polar_valid_rows(small, cfg.polar_margin_deg), columns=columns, levels=levels)
+
+
+@dataclass
+class SgbmTables:
+    """Geometry lookup tables of one rig (cached per (H, W, fov, baseline)): one :class:`ScaleTables`
+    per pyramid scale used, and the pixel grids of the sub-pixel refinement."""
+
+    scales: dict[int, ScaleTables]
+    map_x: np.ndarray  # (H, W + 2·FILTER_PAD) float32 column index grid of the column-padded images
+    map_y: np.ndarray  # same, row index grid
 
 
 @register("sgbm")
@@ -131,32 +228,79 @@ class SgbmMatcher(StereoMatcher):
 
     Config = SgbmConfig
 
+    def __init__(self, config=None):
+        super().__init__(config)
+        self._coarse_config = replace(self.config, block_size=COARSE_BLOCK_SIZE)
+        self._levels: dict[tuple, dict] = {}  # (H, W, fov) → SGBM levels shared across baselines
+
     def build_tables(self, rig: RigGeometry) -> SgbmTables:
         cfg = self.config
-        dmax = max_disparity_rows(rig, cfg.min_depth)
-        ndisp = num_disparities(float(dmax.max()))
-        x, y = np.meshgrid(np.arange(rig.width, dtype=np.float32), np.arange(rig.height, dtype=np.float32))
-        return SgbmTables(
-            pad=pad_rotation(rig, cfg.seam_pad, cfg.pole_pad, ndisp + cfg.pole_pad),
-            max_disp_rows=(dmax[:, None] + RANGE_TOLERANCE_PX).astype(np.float32),
-            rows_ok=polar_valid_rows(rig, cfg.polar_margin_deg), map_x=x, map_y=y,
-            matcher=create_sgbm(cfg, ndisp))
+        used = {0, cfg.coarse_levels} | ({FUSION_SCALE} if cfg.fusion_texture > 0 else set())
+        levels = self._levels.setdefault((rig.height, rig.width, rig.fov_deg), {})
+        scales = {k: scale_tables(rig, cfg if k == 0 else self._coarse_config, k, levels) for k in sorted(used)}
+        width = rig.width + 2 * scales[0].columns.pad
+        x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(rig.height, dtype=np.float32))
+        return SgbmTables(scales=scales, map_x=x, map_y=y)
+
+    def _search_range(self, pyramid: list, tables: SgbmTables) -> int:
+        """Full-resolution disparity count: min_depth's, or less when the coarse pass finds no near point."""
+        cfg = self.config
+        full = tables.scales[0]
+        limit = float(full.max_disp_rows.max())
+        if cfg.coarse_levels:
+            coarse = tables.scales[cfg.coarse_levels]
+            small_t, small_b = pyramid[cfg.coarse_levels]
+            d, ok = coarse.level(num_disparities(float(coarse.max_disp_rows.max()))).compute(small_t, small_b)
+            ok &= d <= coarse.max_disp_rows
+            if ok.any():
+                found = float(np.percentile(d[ok], cfg.coarse_percentile)) * 2 ** cfg.coarse_levels
+                limit = min(limit, found + cfg.coarse_margin)
+        return num_disparities(limit)
+
+    def _fuse(self, disp, valid, pyramid, ndisp, tables, texture):
+        """Take the half-resolution estimate where the scales disagree on low-texture pixels.
+
+        Returns (fused disparity, scale disagreement |d_full − d_half| (px)).
+        """
+        half = tables.scales[FUSION_SCALE]
+        d1, v1, _, _ = half.dense(*pyramid[FUSION_SCALE], num_disparities(ndisp / 2 ** FUSION_SCALE))
+        h, w = disp.shape
+        up = cv2.resize(d1, (w, h), interpolation=cv2.INTER_LINEAR) * 2 ** FUSION_SCALE
+        up_ok = cv2.resize(v1.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
+        disagree = np.where(up_ok & valid, np.abs(up - disp), 0.0).astype(np.float32)
+        take = up_ok & valid & (disagree >= FUSION_AGREEMENT_PX) & (texture <= self.config.fusion_texture)
+        return np.where(take, up, disp).astype(np.float32), disagree
 
     def match(self, top, bottom, rig, tables: SgbmTables) -> StereoResult:
+        return self.match_with_features(top, bottom, rig, tables)[0]
+
+    def match_with_features(self, top, bottom, rig, tables: SgbmTables) -> tuple[StereoResult, list[np.ndarray]]:
+        """:meth:`match`, also returning the uncertainty model's evidence features, (H, W) maps in
+        ``matching.EVIDENCE_FEATURES`` order (used to calibrate the model)."""
         cfg = self.config
-        grey_t = cv2.cvtColor(top, cv2.COLOR_RGB2GRAY)
-        grey_b = cv2.cvtColor(bottom, cv2.COLOR_RGB2GRAY)
-        raw = tables.matcher.compute(tables.pad.apply(grey_b), tables.pad.apply(grey_t))
-        disp, valid = sgbm_disparity(tables.pad.crop(raw, rig.height, rig.width))
-        valid &= disp <= tables.max_disp_rows
-        disp, filled, fill_spread = fill_holes_along_columns(disp, valid, tables.rows_ok)
-        valid = (valid | filled) & tables.rows_ok[:, None]
-        disp = np.where(valid, disp, 0.0).astype(np.float32)
-        refinement = None
+        pyramid = [grey_pair(top, bottom, cfg)]
+        for _ in range(max(tables.scales)):
+            pyramid.append(tuple(cv2.pyrDown(g) for g in pyramid[-1]))
+        grey_t, grey_b = pyramid[0]
+        ndisp = self._search_range(pyramid, tables)
+        full = tables.scales[0]
+        disp, valid, sgbm_ok, fill_spread = full.dense(grey_t, grey_b, ndisp)
+        # window filters from here on run on column-padded maps (seam-free), cropped at the end
+        cols = full.columns
+        bottom_f, top_f = cols.apply(grey_b.astype(np.float32)), cols.apply(grey_t.astype(np.float32))
+        texture = box(epipolar_gradient(bottom_f) ** 2, cfg.refine_window)
+        disagree = np.zeros_like(disp)
+        if cfg.fusion_texture > 0:
+            disp, disagree = self._fuse(disp, valid, pyramid, ndisp, tables, cols.crop(texture))
+        disp = cols.apply(disp)
         if cfg.refine_iterations:
-            refinement = refine_subpixel(grey_b.astype(np.float32), grey_t.astype(np.float32), disp,
-                                         tables.map_x, tables.map_y, cfg)
-            disp = refinement.disparity
-        disp = np.clip(postprocess(disp, cfg), 0.0, tables.max_disp_rows)
-        sigma = uncertainty_from_evidence(disp, refinement, fill_spread, cfg)
-        return StereoResult.from_disparity(disp, sigma, valid, rig.baseline, rig.fov_deg)
+            disp = refine_subpixel(bottom_f, top_f, disp, tables.map_x, tables.map_y, cfg)
+        disp = np.clip(postprocess(disp, cfg), 0.0, full.max_disp_rows)
+        evidence = Evidence(disparity=disp, unmatched=cols.apply(~sgbm_ok), texture=texture,
+                            residual=photometric_residual(bottom_f, top_f, disp, tables.map_x, tables.map_y,
+                                                          cfg.refine_window),
+                            fill_spread=cols.apply(fill_spread), scale_disagreement=cols.apply(disagree))
+        features = evidence_features(evidence)
+        sigma = cols.crop(uncertainty_from_features(features, cfg))
+        result = StereoResult.from_disparity(cols.crop(disp), sigma, valid, rig.baseline, rig.fov_deg)
+        return result, [cols.crop(f) for f in features]
