@@ -1,4 +1,5 @@
-"""Model card of a finished run: ``model_card.json`` and ``model_card.md`` in the run folder.
+"""Model card of a finished run: ``model_card.json`` and ``model_card.md`` in the run folder (and,
+for shipped weights, ``<weights name>.json/.md`` next to them).
 
 It records what a reader needs to trust or reproduce the weights: stage, model config and size,
 data (config and notes, e.g. the generating commands and seeds), seed, steps, wall time,
@@ -15,8 +16,8 @@ from typing import Any, Mapping
 
 import torch
 
-CARD_JSON = "model_card.json"
-CARD_MD = "model_card.md"
+CARD_NAME = "model_card"
+"""File stem of a run folder's card."""
 
 
 def hardware_info(device: torch.device, world_size: int) -> dict[str, Any]:
@@ -47,10 +48,10 @@ def _md_value(v: Any) -> str:
     return str(v)
 
 
-def write_model_card(out_dir: Path, card: Mapping[str, Any]) -> Path:
-    """Write the card (a nested mapping of sections) as JSON and Markdown → the Markdown path."""
-    out_dir = Path(out_dir)
-    (out_dir / CARD_JSON).write_text(json.dumps(card, indent=1) + "\n")
+def write_model_card(stem: Path, card: Mapping[str, Any]) -> Path:
+    """Write the card (a nested mapping of sections) as ``stem.json`` and ``stem.md`` → the Markdown path."""
+    stem = Path(stem)
+    stem.with_suffix(".json").write_text(json.dumps(card, indent=1) + "\n")
     lines = [f"# Model card: {card.get('title', 'omnivo model')}", ""]
     for section, body in card.items():
         if section == "title":
@@ -61,6 +62,6 @@ def write_model_card(out_dir: Path, card: Mapping[str, Any]) -> Path:
         else:
             lines.append(str(body))
         lines.append("")
-    path = out_dir / CARD_MD
+    path = stem.with_suffix(".md")
     path.write_text("\n".join(lines))
     return path

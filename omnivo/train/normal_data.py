@@ -6,14 +6,16 @@ one image of each pair is used: the bottom (reference) image, whose ground-truth
 folders hold (``normals/<name>.npy``, camera frame, 0 = invalid; for a sequence without normals/
 they are computed from depth/).
 
-Training samples get the paper's augmentation: a random resize of the whole ERP image (uniform
-width between ``resize_min`` and ``resize_max``, aspect kept), a random ``crop`` window, and
-photometric jitter.  The crop keeps each pixel's true (lon, lat).  A sample is a dict of tensors:
-``image`` (3, h, w) float in [0, 1], ``lonlat`` (2, h, w), ``normals_ha`` (3, h, w) and
-``valid`` (h, w) bool.  Training keys are ``(index, epoch)`` (what
-:class:`omnivo.train.sampler.ResumableDistributedSampler` yields): the augmentation draws come from
-``numpy.random.default_rng((seed, epoch, index))``, so a sample does not depend on the worker
-that loads it and a resumed run sees the same samples.
+Training samples get the paper's augmentation with the parameters of the stereo dataset
+(:class:`omnivo.synth.dataset.StereoAugment`): a random resize of the whole ERP image (height
+uniform in ``resize_height``, aspect kept), a random ``crop`` window and photometric jitter
+(the stereo dataset's ``photometric_jitter``).  Only the bottom image and its normals are read
+(the stereo dataset also loads the top image, depth and disparity, which stage 1 does not use).
+The crop keeps each pixel's true (lon, lat).  A sample is a dict of tensors: ``image`` (3, h, w)
+float in [0, 1], ``lonlat`` (2, h, w), ``normals_ha`` (3, h, w) and ``valid`` (h, w) bool.
+The augmentation draws of sample ``i`` in epoch ``e`` come from
+``numpy.random.default_rng((seed, e, i))``, so a sample does not depend on the worker that
+loads it and a resumed run sees the same samples.
 """
 
 from __future__ import annotations
@@ -28,31 +30,16 @@ import torch
 from omnivo.errors import ConfigError, SequenceError
 from omnivo.geometry.erp import fov_radians, lonlat_grid
 from omnivo.geometry.normals import cam_to_heading_aligned, normals_from_depth
-from omnivo.nets.configs import from_dict
+from omnivo.nets.configs import from_dict, merge, to_dict
+from omnivo.synth.dataset import StereoAugment, photometric_jitter
 
 NORMALS_DIR = "normals"
 UINT8_MAX = 255.0
-LUMA = np.array([0.299, 0.587, 0.114], dtype=np.float32)
 
 
-@dataclass
-class AugmentConfig:
-    """The paper's random resize and crop (scaled to the ``tiny`` budget by default) and jitter."""
-
-    resize_min: int = 256
-    """Smallest width (px) of the random resize of the whole image (paper: 512)."""
-    resize_max: int = 512
-    """Largest width (px) of the random resize (paper: 1024)."""
-    crop: tuple[int, int] = (256, 128)
-    """Training crop (width, height) in px (paper: 512 × 256 for the normal network)."""
-    brightness: float = 0.2
-    """Brightness factor uniform in [1 − b, 1 + b]."""
-    contrast: float = 0.2
-    """Contrast factor uniform in [1 − c, 1 + c]."""
-    saturation: float = 0.2
-    """Saturation factor uniform in [1 − s, 1 + s]."""
-    gamma: tuple[float, float] = (0.8, 1.25)
-    """Gamma log-uniform in this range (1, 1 = off)."""
+TINY_AUGMENT = StereoAugment(resize_height=(128, 256), crop=(128, 256))
+"""The paper's normal-network augmentation (resize to 512×256 … 1024×512, crop 512×256) at half
+the size, for the ``tiny`` budget; the paper's own is ``StereoAugment((256, 512), (256, 512))``."""
 
 
 @dataclass
@@ -65,16 +52,19 @@ class NormalDataConfig:
     """Held-out folders (other synth seeds) evaluated during and after training."""
     eval_size: tuple[int, int] = (512, 256)
     """Validation images are resized to this (width, height) for a full-sphere image."""
-    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    augment: StereoAugment = TINY_AUGMENT
+    """Random resize (height range), crop (height, width) and photometric jitter: the same
+    parameters as the stereo dataset's (:class:`omnivo.synth.dataset.StereoAugment`)."""
 
 
 def data_config(section: Mapping[str, Any] | None, where: str = "data") -> NormalDataConfig:
     """``data`` mapping → :class:`NormalDataConfig` (ConfigError for unknown keys or bad sizes)."""
-    cfg = from_dict(NormalDataConfig, section, where)
+    defaults = {"augment": to_dict(TINY_AUGMENT)}  # a partial augment section keeps the other tiny values
+    cfg = from_dict(NormalDataConfig, merge(defaults, section), where)
     a = cfg.augment
-    if not 0 < a.resize_min <= a.resize_max:
-        raise ConfigError(f"{where}.augment: need 0 < resize_min <= resize_max, got {a.resize_min}, {a.resize_max}")
-    if min(a.crop) <= 0 or min(cfg.eval_size) <= 0:
+    if a.resize_height is not None and not 0 < a.resize_height[0] <= a.resize_height[1]:
+        raise ConfigError(f"{where}.augment.resize_height: need 0 < min <= max, got {list(a.resize_height)}")
+    if (a.crop is not None and min(a.crop) <= 0) or min(cfg.eval_size) <= 0:
         raise ConfigError(f"{where}: crop and eval_size must be positive")
     return cfg
 
@@ -182,17 +172,6 @@ def _resize(image: np.ndarray, normals: np.ndarray, width: int, height: int) -> 
             cv2.resize(normals, (width, height), interpolation=cv2.INTER_NEAREST))
 
 
-def photometric_jitter(image: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
-    """Brightness, contrast, saturation, gamma on (H, W, 3) float32 in [0, 1] → same."""
-    x = image * rng.uniform(1 - cfg.brightness, 1 + cfg.brightness)
-    grey = (x @ LUMA)[..., None]
-    x = grey.mean() + (x - grey.mean()) * rng.uniform(1 - cfg.contrast, 1 + cfg.contrast)
-    grey = (x @ LUMA)[..., None]
-    x = grey + (x - grey) * rng.uniform(1 - cfg.saturation, 1 + cfg.saturation)
-    lo, hi = np.log(cfg.gamma[0]), np.log(cfg.gamma[1])
-    return np.clip(x, 0.0, 1.0) ** np.float32(np.exp(rng.uniform(lo, hi)))
-
-
 def make_sample(image: np.ndarray, normals_cam: np.ndarray, fov_deg, window: tuple[int, int, int, int] | None = None) -> dict[str, torch.Tensor]:
     """Tensors of one (already resized) image; ``window`` = (top, left, h, w) crop, None = whole.
 
@@ -232,28 +211,39 @@ def centre_crop_window(width: int, height: int, fov_deg, crop_deg: tuple[float, 
 
 
 class NormalTrainDataset(torch.utils.data.Dataset):
-    """Augmented training crops; keys are ``(index, epoch)`` tuples (module docstring)."""
+    """Augmented training crops (module docstring).
 
-    def __init__(self, items: list[ImageItem], cfg: AugmentConfig, seed: int):
-        self.items, self.cfg, self.seed = items, cfg, seed
+    The draws of sample ``index`` come from ``numpy.random.default_rng((seed, epoch, index))``;
+    ``set_epoch`` selects the epoch (the protocol of :class:`omnivo.synth.dataset.SynthStereoDataset`).
+    """
+
+    def __init__(self, items: list[ImageItem], augment: StereoAugment, seed: int):
+        self.items, self.augment, self.seed = items, augment, seed
+        self.epoch = 0
         self.reader = ItemReader()
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
 
     def __len__(self) -> int:
         return len(self.items)
 
-    def __getitem__(self, key: tuple[int, int]) -> dict[str, torch.Tensor]:
-        index, epoch = key
-        rng = np.random.default_rng((self.seed, epoch, index))
+    def _window(self, h: int, w: int, rng: np.random.Generator) -> tuple[int, int, tuple[int, int, int, int]]:
+        """Resized (height, width) and the crop window (top, left, ch, cw) in it."""
+        a = self.augment
+        rh = h if a.resize_height is None else int(rng.integers(a.resize_height[0], a.resize_height[1] + 1))
+        ch, cw = (rh, round(w * rh / h)) if a.crop is None else a.crop
+        scale = max(rh / h, ch / h, cw / w)  # never smaller than the crop
+        rh, rw = max(ch, round(h * scale)), max(cw, round(w * scale))
+        return rh, rw, (int(rng.integers(0, rh - ch + 1)), int(rng.integers(0, rw - cw + 1)), ch, cw)
+
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+        rng = np.random.default_rng((self.seed, self.epoch, index))
         li = self.reader.read(self.items[index])
-        h, w = li.image.shape[:2]
-        cw, ch = self.cfg.crop
-        width = int(rng.integers(self.cfg.resize_min, self.cfg.resize_max + 1))
-        scale = max(width / w, cw / w, ch / h)
-        rw, rh = max(cw, round(w * scale)), max(ch, round(h * scale))
+        rh, rw, window = self._window(*li.image.shape[:2], rng)
         image, normals = _resize(li.image, li.normals_cam, rw, rh)
-        top, left = int(rng.integers(0, rh - ch + 1)), int(rng.integers(0, rw - cw + 1))
-        img = photometric_jitter(image.astype(np.float32) / UINT8_MAX, rng, self.cfg)
-        return make_sample(img, normals, li.fov_deg, (top, left, ch, cw))
+        img = photometric_jitter(image.astype(np.float32) / UINT8_MAX, rng, self.augment)
+        return make_sample(img, normals, li.fov_deg, window)
 
 
 class NormalEvalDataset(torch.utils.data.Dataset):

@@ -1,7 +1,8 @@
 """Resumable distributed sampling: a DistributedSampler that can start mid-epoch.
 
-It yields ``(index, epoch)`` keys, so a dataset can draw its augmentation from
-``(seed, epoch, index)`` and a resumed run (or any worker count) sees exactly the same samples.
+Together with datasets that draw their augmentation from ``(seed, epoch, index)`` (``set_epoch``,
+as :class:`omnivo.synth.dataset.SynthStereoDataset` and the normal stage's dataset do), a resumed
+run — with any worker count — sees exactly the same samples.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from torch.utils.data import DistributedSampler
 class ResumableDistributedSampler(DistributedSampler):
     """``DistributedSampler`` (shuffled per epoch from ``seed``) with ``set_start(skip)``.
 
-    The first ``skip`` keys of this rank's share of the epoch are left out; ``set_epoch`` resets
+    The first ``skip`` indices of this rank's share of the epoch are left out; ``set_epoch`` resets
     the skip to 0.  Works for a single process too (``num_replicas=1, rank=0``).
     """
 
@@ -32,7 +33,7 @@ class ResumableDistributedSampler(DistributedSampler):
     def __len__(self) -> int:
         return self.num_samples - self.skip
 
-    def __iter__(self) -> Iterator[tuple[int, int]]:
+    def __iter__(self) -> Iterator[int]:
         for i, index in enumerate(super().__iter__()):
             if i >= self.skip:
-                yield index, self.epoch
+                yield index

@@ -40,7 +40,8 @@ class Stage(Protocol):
         """A freshly initialised model (frozen parts already loaded and frozen)."""
 
     def build_datasets(self, section: Mapping[str, Any], seed: int, where: str) -> tuple[Dataset, Dataset | None]:
-        """(train, val) datasets; train keys are ``(index, epoch)`` tuples, val keys indices."""
+        """(train, val) datasets of dict samples; a train dataset with ``set_epoch(epoch)`` gets
+        it called before each epoch (for augmentation drawn from (seed, epoch, index))."""
 
     def trainable_parameters(self, model: nn.Module) -> Iterable[nn.Parameter]:
         """Parameters the optimizer updates."""

@@ -30,7 +30,7 @@ from .checkpoint import FINAL, LAST, LoopState, load_training_checkpoint, save_t
 from .config import LoopConfig, OptimConfig, RunConfig
 from .distributed import DistContext, barrier, init_distributed, mean_across, shutdown
 from .logs import RunLogger
-from .model_card import hardware_info, write_model_card
+from .model_card import CARD_NAME, hardware_info, write_model_card
 from .sampler import ResumableDistributedSampler
 from .schedule import lr_factor
 from .stages import Stage, get_stage
@@ -82,17 +82,24 @@ def _worker_init(_worker_id: int) -> None:
     cv2.setNumThreads(1)
 
 
-def _to_device(batch: dict[str, torch.Tensor], device: torch.device) -> dict[str, torch.Tensor]:
-    return {k: v.to(device, non_blocking=True) for k, v in batch.items()}
+def _to_device(batch: dict[str, Any], device: torch.device) -> dict[str, Any]:
+    """Tensors to ``device``; other values (e.g. collated names) as they are."""
+    return {k: v.to(device, non_blocking=True) if isinstance(v, torch.Tensor) else v for k, v in batch.items()}
 
 
 def _batches(loader: DataLoader, sampler: ResumableDistributedSampler, start_step: int,
              per_epoch: int, batch_size: int) -> Iterator[dict[str, torch.Tensor]]:
-    """Endless batches starting at global step ``start_step`` (epochs roll over)."""
+    """Endless batches starting at global step ``start_step`` (epochs roll over).
+
+    The dataset's ``set_epoch`` (if any) is called before each epoch's iterator is made, so
+    DataLoader workers (not persistent) receive the epoch with their copy of the dataset.
+    """
     epoch, offset = divmod(start_step, per_epoch)
     while True:
         sampler.set_epoch(epoch)
         sampler.set_start(offset * batch_size)
+        if hasattr(loader.dataset, "set_epoch"):
+            loader.dataset.set_epoch(epoch)
         yield from loader
         epoch, offset = epoch + 1, 0
 
@@ -237,13 +244,15 @@ def _finish(run: _Run, train_loss: float) -> TrainResult:
                 "val_metrics": metrics, "seed": run.cfg.train.seed, "data": run.cfg.data, "notes": run.cfg.notes}
         result.weights = save_weights(run.out / FINAL, weights_payload(
             run.stage.name, run.model_cfg_dict, run.model.state_dict(), meta))
-        result.card = write_model_card(run.out, {
+        result.card = write_model_card(run.out / CARD_NAME, {
             "title": f"{run.stage.name} stage ({run.out.name})",
             "model": {"stage": run.stage.name, "parameters": n_params,
                       "weights": FINAL, "weights_mb": result.weights.stat().st_size / 1e6,
                       "config": run.model_cfg_dict},
             "data": {**run.cfg.data, "notes": run.cfg.notes},
-            "training": {"seed": run.cfg.train.seed, "steps": run.state.step, "wall_min": run.state.elapsed_s / 60,
+            "training": {"seed": run.cfg.train.seed, "steps": run.state.step, "steps_planned": run.cfg.train.steps,
+                         "time_budget_min": run.cfg.train.time_budget_min,
+                         "wall_min": run.state.elapsed_s / SECONDS_PER_MINUTE,
                          "batch_size_per_process": run.cfg.train.batch_size, "optim": to_dict(run.cfg.optim),
                          "final_train_loss": train_loss},
             "hardware": hardware_info(run.ctx.device, run.ctx.world_size),

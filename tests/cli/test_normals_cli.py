@@ -119,7 +119,7 @@ class TestTrainCommand:
         write_box_pairs(tmp_path / "train", 4, H, W, seed=1)
         cfg = {"stage": "normal", "model": MICRO,
                "data": {"train": [str(tmp_path / "train")], "val": [str(tmp_path / "train")], "eval_size": [W, H],
-                        "augment": {"resize_min": 64, "resize_max": 64, "crop": [32, 32]}},
+                        "augment": {"resize_height": [32, 32], "crop": [32, 32]}},
                "train": {"steps": 50, "batch_size": 2, "num_workers": 0}}
         (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
         run = tmp_path / "run"

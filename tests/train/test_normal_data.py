@@ -9,7 +9,8 @@ from omnivo.errors import ConfigError, SequenceError
 from omnivo.io.calib import Calib
 from omnivo.io.sequence import SequenceWriter
 from omnivo.nets.normal import to_camera_frame
-from omnivo.train.normal_data import (AugmentConfig, NormalEvalDataset, NormalTrainDataset, centre_crop_window,
+from omnivo.synth.dataset import StereoAugment
+from omnivo.train.normal_data import (TINY_AUGMENT, NormalEvalDataset, NormalTrainDataset, centre_crop_window,
                                       data_config, eval_size_for, find_items)
 
 H, W = 32, 64
@@ -57,9 +58,9 @@ class TestFindItems:
 
 class TestTrainDataset:
     def test_crop_shapes_lonlat_and_targets(self, pairs):
-        cfg = AugmentConfig(resize_min=64, resize_max=128, crop=(48, 24))
+        cfg = StereoAugment(resize_height=(32, 64), crop=(24, 48))
         ds = NormalTrainDataset(find_items([pairs]), cfg, seed=0)
-        s = ds[(1, 0)]
+        s = ds[1]
         assert s["image"].shape == (3, 24, 48) and s["lonlat"].shape == (2, 24, 48)
         assert s["normals_ha"].shape == (3, 24, 48) and s["valid"].all()
         lon = s["lonlat"][0, 0]
@@ -69,14 +70,23 @@ class TestTrainDataset:
         assert 0 <= s["image"].min() and s["image"].max() <= 1
 
     def test_deterministic_per_key(self, pairs):
-        ds = NormalTrainDataset(find_items([pairs]), AugmentConfig(resize_min=64, resize_max=128, crop=(32, 16)), 0)
-        a, b, c = ds[(2, 1)], ds[(2, 1)], ds[(2, 2)]
+        ds = NormalTrainDataset(find_items([pairs]), StereoAugment(resize_height=(32, 64), crop=(16, 32)), 0)
+        ds.set_epoch(1)
+        a, b = ds[2], ds[2]
+        ds.set_epoch(2)
+        c = ds[2]
         assert all(torch.equal(a[k], b[k]) for k in a)
         assert not torch.equal(a["image"], c["image"])
 
+    def test_no_resize_no_crop_is_the_whole_image(self, pairs):
+        ds = NormalTrainDataset(find_items([pairs]), StereoAugment(resize_height=None, crop=None), 0)
+        full = NormalEvalDataset(find_items([pairs]), (W, H))[0]
+        s = ds[0]
+        assert torch.equal(s["lonlat"], full["lonlat"]) and torch.equal(s["normals_ha"], full["normals_ha"])
+
     def test_sequence_normals_folder(self, sequence):
-        ds = NormalTrainDataset(find_items([sequence]), AugmentConfig(resize_min=64, resize_max=64, crop=(64, 32)), 0)
-        s = ds[(0, 0)]
+        ds = NormalTrainDataset(find_items([sequence]), StereoAugment(resize_height=(32, 32), crop=(32, 64)), 0)
+        s = ds[0]
         assert _axis_aligned(to_camera_frame(s["normals_ha"][None], s["lonlat"][None])[0])
 
 
@@ -95,8 +105,10 @@ class TestEvalDataset:
         assert eval_size_for((-90, 90, -90, 90), (512, 256)) == (256, 256)
 
 
-def test_data_config_errors():
+def test_data_config():
+    cfg = data_config({"augment": {"crop": [64, 128]}})
+    assert cfg.augment.crop == (64, 128) and cfg.augment.resize_height == TINY_AUGMENT.resize_height
     with pytest.raises(ConfigError, match="data.augment: unknown key 'flip'"):
         data_config({"augment": {"flip": True}})
-    with pytest.raises(ConfigError, match="resize_min <= resize_max"):
-        data_config({"augment": {"resize_min": 600, "resize_max": 500}})
+    with pytest.raises(ConfigError, match="need 0 < min <= max"):
+        data_config({"augment": {"resize_height": [600, 500]}})

@@ -33,7 +33,7 @@ def micro_run(data, **train):
     return run_config({
         "model": MICRO,
         "data": {"train": [str(data / "train")], "val": [str(data / "val")], "eval_size": [W, H],
-                 "augment": {"resize_min": 64, "resize_max": 96, "crop": [32, 32]}},
+                 "augment": {"resize_height": [32, 48], "crop": [32, 32]}},
         "optim": {"lr": 2e-3, "warmup_steps": 2},
         "train": {"steps": STEPS, "batch_size": 2, "num_workers": 0, "log_every": 2, "checkpoint_every": 0,
                   **train},

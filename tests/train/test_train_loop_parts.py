@@ -36,15 +36,15 @@ class TestSampler:
         s = ResumableDistributedSampler(data, 1, 0, seed=3)
         s.set_epoch(2)
         full = list(s)
+        assert sorted(full) == data
         s.set_start(4)
         assert list(s) == full[4:] and len(s) == 6
-        assert all(epoch == 2 for _, epoch in full)
         s.set_epoch(3)
-        assert [i for i, _ in s] != [i for i, _ in full]
+        assert list(s) != full and len(s) == 10
 
     def test_ranks_are_disjoint(self):
         data = list(range(10))
-        parts = [[i for i, _ in ResumableDistributedSampler(data, 2, r, seed=0)] for r in (0, 1)]
+        parts = [list(ResumableDistributedSampler(data, 2, r, seed=0)) for r in (0, 1)]
         assert len(parts[0]) == len(parts[1]) == 5 and not set(parts[0]) & set(parts[1])
 
 
