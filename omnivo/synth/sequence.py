@@ -18,6 +18,7 @@ import dataclasses
 import json
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -147,16 +148,16 @@ class _Task:
     indices: tuple[int, ...]
 
 
-_PLAN_CACHE: dict = {}
+@lru_cache(maxsize=1)
+def _cached_plan(cfg: SequenceConfig) -> Plan:
+    """``plan_sequence`` once per process (workers rebuild the plan from the settings)."""
+    return plan_sequence(cfg)
 
 
 def _render_chunk(task: _Task) -> list[dict]:
-    """Worker: (re)build the plan once per process, render the task's frames."""
-    key = repr(task.cfg)
-    if key not in _PLAN_CACHE:
-        _PLAN_CACHE.clear()
-        _PLAN_CACHE[key] = plan_sequence(task.cfg)
-    return [render_frame(task.cfg, _PLAN_CACHE[key], i) for i in task.indices]
+    """Worker: render the task's frames."""
+    plan = _cached_plan(task.cfg)
+    return [render_frame(task.cfg, plan, i) for i in task.indices]
 
 
 def write_scene_mesh(path: Path, scene: Scene) -> None:
@@ -216,13 +217,10 @@ def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, o
     check_sequence_config(cfg, workers)
     root = Path(root)
     t0 = time.perf_counter()
-    plan = plan_sequence(cfg)
     render_cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1)) if workers > 1 else cfg
+    plan = _cached_plan(render_cfg)
     tasks = [_Task(render_cfg, tuple(range(k, min(k + FRAMES_PER_TASK, cfg.frames))))
              for k in range(0, cfg.frames, FRAMES_PER_TASK)]
-    if workers <= 1:
-        _PLAN_CACHE.clear()
-        _PLAN_CACHE[repr(render_cfg)] = plan
     calib = Calib(baseline=cfg.baseline, fov_deg=cfg.render.fov_deg, fps=cfg.trajectory.fps,
                   name=f"omnivo-synth-{plan.scene.kind}-seed{cfg.seed}",
                   notes=command or "made by omnivo synth sequence")
@@ -236,7 +234,7 @@ def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, o
                 writer.add(f["top"], f["bottom"], timestamp=float(traj.timestamps[i]), pose=traj.poses[i],
                            depth=f["depth"] if cfg.depth else None, extras=extras)
                 i += 1
-    _PLAN_CACHE.clear()
+    _cached_plan.cache_clear()
     if cfg.jpeg_quality is not None:
         _to_jpeg(root, cfg.jpeg_quality)
     write_scene_mesh(root / SCENE_FILE, plan.scene)

@@ -19,7 +19,8 @@ PRIMITIVES = ("box", "sphere", "cylinder", "cone", "torus", "icosahedron", "octa
               "tetrahedron", "ellipsoid", "capsule")
 """Names accepted by ``primitive``."""
 MAX_SUBDIVISIONS = 2
-"""Most midpoint subdivisions applied before deforming."""
+"""Most midpoint subdivisions applied before deforming (coarse primitives; others get at most 1)."""
+COARSE_PRIMITIVES = frozenset({"box", "icosahedron", "octahedron", "tetrahedron"})
 
 
 @dataclass(frozen=True)
@@ -157,10 +158,9 @@ def random_shape(rng: np.random.Generator, size: float, kinds=PRIMITIVES) -> Mes
     centred at the origin, randomly rotated."""
     kind = kinds[rng.integers(len(kinds))]
     mesh = primitive(kind, resolution=int(rng.integers(8, 24)))
-    mesh = subdivide(mesh, int(rng.integers(0, MAX_SUBDIVISIONS + 1)) if kind in ("box", "icosahedron",
-                                                                             "octahedron", "tetrahedron")
-                     else int(rng.integers(0, 2)))
-    mesh = mesh.transformed(scale=rng.uniform(0.4, 1.0, 3) if kind != "ellipsoid" else rng.uniform(0.3, 1.0, 3))
+    coarse = kind in COARSE_PRIMITIVES
+    mesh = subdivide(mesh, int(rng.integers(0, (MAX_SUBDIVISIONS if coarse else 1) + 1)))
+    mesh = mesh.transformed(scale=rng.uniform(0.3 if kind == "ellipsoid" else 0.4, 1.0, 3))
     deformation = rng.integers(5)
     if deformation == 1:
         mesh = displace(mesh, rng.uniform(0.05, 0.2), rng.uniform(0.5, 2.0), rng)

@@ -24,6 +24,13 @@ SUN_ANGULAR_RADIUS = 0.03
 """Sun disc radius (rad)."""
 STAR_FREQ = 120.0
 """Star lattice frequency on the unit sphere (cells per radian, roughly)."""
+STAR_SHARE = 0.015
+"""Share of star-lattice cells that hold a star."""
+STAR_SALT = 7
+STAR_BRIGHTNESS = 0.8
+MAX_STAR_PIXELS = 1.5
+"""Stars are drawn only when a star cell spans fewer pixels than this (no aliasing)."""
+CLOUD_WHITE = 0.9
 CLOUD_SCALE = 0.3
 """Cloud feature units per unit of the cloud plane (× the sky's frequency)."""
 CLOUD_HEIGHT = 0.15
@@ -103,36 +110,63 @@ def _clouds(sky: Sky, dirs: np.ndarray, elevation: np.ndarray, pixel_angle: floa
     return c * np.clip(elevation / 0.05, 0.0, 1.0)
 
 
+def _with_sun(sky, d, elev, pixel_angle):
+    return _gradient(sky, elev) + _sun(sky, d) * (elev > 0)[:, None]
+
+
+def _hazy(sky, d, elev, pixel_angle):
+    return _gradient(sky, elev)
+
+
+def _cloudy(sky, d, elev, pixel_angle):
+    c = _clouds(sky, d, elev, pixel_angle)[:, None]
+    return _gradient(sky, elev) * (1 - c) + c * np.float32(CLOUD_WHITE) + _sun(sky, d) * (1 - c) * 0.5
+
+
+def _overcast(sky, d, elev, pixel_angle):
+    return _gradient(sky, elev) * (1 + 0.15 * noise.smooth(d.T * sky.freq))[:, None]
+
+
+def _night(sky, d, elev, pixel_angle):
+    cells = np.floor(d.T * STAR_FREQ).astype(np.int64)
+    star = (noise.cell_hash(cells, STAR_SALT) > 1 - STAR_SHARE) * (pixel_angle * STAR_FREQ < MAX_STAR_PIXELS)
+    return _gradient(sky, elev) + star[:, None] * np.float32(STAR_BRIGHTNESS) * (elev > 0)[:, None]
+
+
+def _studio(sky, d, elev, pixel_angle):
+    return sky.zenith * (1 - 0.4 * (1 - np.abs(d[:, 1:2])))
+
+
+def _solid(sky, d, elev, pixel_angle):
+    return np.broadcast_to(sky.zenith, d.shape) * (1 + 0.05 * noise.smooth(d.T * sky.freq))[:, None]
+
+
+def _bands(sky, d, elev, pixel_angle):
+    t = (0.5 + 0.5 * np.sin(elev * sky.freq * 2 + noise.smooth(d.T * 2.0)))[:, None]
+    return sky.zenith * t + sky.horizon * (1 - t)
+
+
+def _lonlat_checker(sky, d, elev, pixel_angle):
+    lon = np.arctan2(d[:, 0], d[:, 2])
+    cells = np.floor(lon * sky.freq / np.pi * 2) + np.floor(elev * sky.freq / np.pi * 2)
+    t = (cells.astype(np.int64) & 1)[:, None]
+    return sky.zenith * t + sky.horizon * (1 - t)
+
+
+def _nebula(sky, d, elev, pixel_angle):
+    n = noise.fbm(d.T * sky.freq, np.full(d.shape[0], pixel_angle * sky.freq, np.float32))
+    t = np.clip(0.5 + 0.4 * n, 0.0, 1.0)[:, None]
+    return sky.zenith * t + sky.horizon * (1 - t) + sky.accent * np.clip(n - 1.0, 0.0, 1.0)[:, None]
+
+
+_STYLES = {"clear": _with_sun, "sunset": _with_sun, "dusk": _with_sun, "hazy": _hazy, "cloudy": _cloudy,
+           "overcast": _overcast, "night": _night, "studio": _studio, "solid": _solid, "bands": _bands,
+           "lonlat_checker": _lonlat_checker, "nebula": _nebula}
+
+
 def radiance(sky: Sky, dirs: np.ndarray, pixel_angle: float) -> np.ndarray:
     """Sky radiance (N, 3) float32 for world directions (N, 3) (unit); ``pixel_angle`` in rad."""
     d = np.asarray(dirs, dtype=np.float32)
     elevation = np.arcsin(np.clip(-d[:, 1], -1.0, 1.0))
-    s = sky.style
-    if s in ("clear", "sunset", "dusk", "hazy"):
-        out = _gradient(sky, elevation) + (_sun(sky, d) * (elevation > 0)[:, None] if s != "hazy" else 0.0)
-    elif s == "cloudy":
-        c = _clouds(sky, d, elevation, pixel_angle)[:, None]
-        out = _gradient(sky, elevation) * (1 - c) + c * np.float32(0.9) + _sun(sky, d) * (1 - c) * 0.5
-    elif s == "overcast":
-        out = _gradient(sky, elevation) * (1 + 0.15 * noise.smooth(d.T * sky.freq))[:, None]
-    elif s == "night":
-        cells = np.floor(d.T * STAR_FREQ).astype(np.int64)
-        star = (noise.cell_hash(cells, 7) > 0.985) * (pixel_angle * STAR_FREQ < 1.5)
-        out = _gradient(sky, elevation) + star[:, None] * np.float32(0.8) * (elevation > 0)[:, None]
-    elif s == "studio":
-        out = sky.zenith * (1 - 0.4 * (1 - np.abs(d[:, 1:2])))
-    elif s == "solid":
-        out = np.broadcast_to(sky.zenith, d.shape) * (1 + 0.05 * noise.smooth(d.T * sky.freq))[:, None]
-    elif s == "bands":
-        t = 0.5 + 0.5 * np.sin(elevation * sky.freq * 2 + noise.smooth(d.T * 2.0))
-        out = sky.zenith * t[:, None] + sky.horizon * (1 - t[:, None])
-    elif s == "lonlat_checker":
-        lon = np.arctan2(d[:, 0], d[:, 2])
-        cells = np.floor(lon * sky.freq / np.pi * 2) + np.floor(elevation * sky.freq / np.pi * 2)
-        t = (cells.astype(np.int64) & 1)[:, None]
-        out = sky.zenith * t + sky.horizon * (1 - t)
-    else:  # nebula
-        n = noise.fbm(d.T * sky.freq, np.full(d.shape[0], pixel_angle * sky.freq, np.float32))
-        t = np.clip(0.5 + 0.4 * n, 0.0, 1.0)[:, None]
-        out = sky.zenith * t + sky.horizon * (1 - t) + sky.accent * np.clip(n - 1.0, 0.0, 1.0)[:, None]
+    out = _STYLES[sky.style](sky, d, elevation, pixel_angle)
     return (np.asarray(out, dtype=np.float32) * np.float32(sky.brightness)).astype(np.float32)
