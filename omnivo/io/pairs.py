@@ -28,7 +28,7 @@ from typing import Iterable
 import numpy as np
 
 from omnivo.errors import InputError, SequenceError
-from omnivo.io.images import read_rgb, write_rgb
+from omnivo.io.images import read_rgb
 
 PAIRS_FILE = "pairs.json"
 FORMAT_NAME = "omnivo-pairs"
@@ -44,6 +44,8 @@ FIELDS = IMAGE_FIELDS + ARRAY_FIELDS + ("mask", "meta")
 """Per-pair folders, each with one file per pair."""
 NORMALS_DTYPE = np.float16
 JSON_INDENT = 1
+PNG_COMPRESSION = 1
+"""zlib level of pair PNGs: noisy renders compress no better at higher levels, only slower."""
 
 
 @dataclass
@@ -74,6 +76,17 @@ def _dump_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(data, indent=JSON_INDENT, sort_keys=True) + "\n", encoding="utf-8")
 
 
+def _write_png(path: Path, img: np.ndarray) -> None:
+    """PNG with PNG_COMPRESSION (RGB (H, W, 3) or grey (H, W) uint8); bytes depend only on the pixels."""
+    import cv2
+
+    data = cv2.cvtColor(img, cv2.COLOR_RGB2BGR) if img.ndim == 3 else img
+    ok, buf = cv2.imencode(".png", data, [cv2.IMWRITE_PNG_COMPRESSION, PNG_COMPRESSION])
+    if not ok:
+        raise InputError(f"{path}: PNG encoding failed")
+    path.write_bytes(buf.tobytes())
+
+
 def prepare_pairs_folder(root: str | Path, overwrite: bool = False) -> Path:
     """Create an empty pairs folder (with its sub-folders).
 
@@ -98,13 +111,13 @@ def write_pair(root: str | Path, index: int, sample: PairSample) -> str:
     """Write one pair's files under ``root`` (made by ``prepare_pairs_folder``) → its name."""
     root, name = Path(root), pair_name(index)
     for f in IMAGE_FIELDS:
-        write_rgb(root / f / f"{name}.png", getattr(sample, f))
+        _write_png(root / f / f"{name}.png", getattr(sample, f))
     np.save(root / "depth" / f"{name}.npy", np.asarray(sample.depth, dtype=np.float32), allow_pickle=False)
     np.save(root / "disparity" / f"{name}.npy", np.asarray(sample.disparity, dtype=np.float32), allow_pickle=False)
     for f in ("normals", "normals_ha"):
         np.save(root / f / f"{name}.npy", np.asarray(getattr(sample, f)).astype(NORMALS_DTYPE), allow_pickle=False)
     mask = sample.valid.astype(np.uint8) * MASK_VALID | (sample.visible & sample.valid).astype(np.uint8) * MASK_VISIBLE
-    write_rgb(root / "mask" / f"{name}.png", mask)
+    _write_png(root / "mask" / f"{name}.png", mask)
     _dump_json(root / "meta" / f"{name}.json", sample.meta)
     return name
 
