@@ -30,7 +30,9 @@ def format_summary(summary) -> str:
     """Human-readable lines about a finished run."""
     lines = [f"{summary.frames} frames, {summary.lost} lost, {summary.keyframes} keyframes; "
              f"{summary.tracking_fps:.1f} fps tracking, {summary.end_to_end_fps:.1f} fps end to end"]
-    if summary.metrics:
+    if summary.metrics and "error" in summary.metrics:
+        lines.append(f"no trajectory metrics: {summary.metrics['error']}")
+    elif summary.metrics:
         m = summary.metrics
         lines.append(f"RTE {m['rte_m']['rmse']:.4f} m/frame   RRE {m['rre_deg']['rmse']:.4f} deg/frame   "
                      f"ATE {m['ate_m']['rmse']:.4f} m   (RMSE; RPE delta 1 frame, ATE after SE(3) alignment)")

@@ -5,7 +5,9 @@ Notation: ``points_src`` (the current frame) are mapped onto ``points_dst`` (the
 :mod:`omnivo.vo.lifting`); the residual ``e = q − (R p + t)`` has covariance
 ``C = Σ_q + R Σ_p Rᵀ`` and is measured in Mahalanobis units ``s = √(eᵀ C⁻¹ e)``.
 
-The pose covariance (6×6) is expressed like GTSAM's ``Pose3`` tangent space: the true transform is
+The pose covariance (6×6) is H⁻¹ of the final normal equations, scaled up by the a-posteriori
+variance factor when the residuals are larger than the point covariances predict
+(``scale_covariance``); it is expressed like GTSAM's ``Pose3`` tangent space: the true transform is
 ``T̂ · Exp(δ)`` with ``δ = (ω, v)``, rotation first, so it can be handed to ``BetweenFactorPose3``.
 """
 
@@ -215,4 +217,15 @@ def align(points_src: np.ndarray, points_dst: np.ndarray, cov_src: np.ndarray, c
             fail.reason = f"{int(inl.sum())} inliers after refinement < {cfg.min_inliers}"
             return fail
     rmse = float(np.sqrt(np.mean(s ** 2)))
+    if cfg.scale_covariance:
+        cov = cov * max(1.0, variance_factor(s, cfg))
     return AlignmentResult(T, cov, inl, True, rmse_mahalanobis=rmse)
+
+
+def variance_factor(s: np.ndarray, cfg: AlignmentConfig) -> float:
+    """A-posteriori variance factor σ₀² = Σ w·s² / (3N − 6) of robust-weighted Mahalanobis
+    residuals s (N,): ≈ 1 when the point covariances describe the errors, larger when the matches
+    are worse than assumed (e.g. across a long keyframe baseline)."""
+    w = robust_weights(s, cfg.robust_loss, cfg.robust_scale)
+    dof = max(3 * len(s) - 6, 1)
+    return float(np.sum(w * s * s) / dof)

@@ -41,15 +41,20 @@ class MatchingConfig:
     face_fov_deg: float = 110.0
     """Field of view of each face (> 90° makes neighbouring faces overlap; keypoints are picked
     only inside the face's own 90° core, so a match may leave the core and stay on the face)."""
-    grid_cells: int = 8
+    blur_sigma_px: float = 1.5
+    """Gaussian smoothing (ERP pixels) of the grey image before keypoints and flow: sensor noise
+    makes spurious corners and biases the flow in weakly textured regions (0 = off)."""
+    grid_cells: int = 12
     """Keypoint grid per face side: one keypoint (best corner score) per cell."""
     min_corner_score: float = 1e-4
     """Minimum Shi-Tomasi score (min eigenvalue of the structure tensor, image in [0, 1])."""
     corner_block_size: int = 5
     """Window (px) of the structure tensor."""
+    flow_scale: float = 0.5
+    """Resolution of the dense flow relative to the faces (the refinement runs at full resolution)."""
     refine_window: int = 15
     """Lucas-Kanade window (px) refining each match at its keypoint; 0 = use the dense flow as is."""
-    refine_levels: int = 1
+    refine_levels: int = 0
     """Pyramid levels of the refinement (0 = the face resolution only)."""
     fb_threshold_px: float = 0.75
     """Maximum forward-backward round-trip error (face pixels)."""
@@ -63,10 +68,14 @@ class LiftingConfig:
 
     filter: bool = True
     """Drop points whose depth uncertainty is too high (False = the ablation)."""
-    max_depth_sigma_m: float = 0.5
+    max_depth_sigma_m: float = 1.0
     """Maximum depth standard deviation (m), σ_r = |∂r/∂d| · σ_d."""
-    max_relative_depth_sigma: float = 0.05
-    """Maximum σ_r / r."""
+    max_relative_depth_sigma: float = 0.2
+    """Maximum σ_r / r (sgbm on the rendered sequences: σ_r / r in [0.05, 0.1) → median depth error
+    1.8 %, [0.1, 0.2) → 4.4 %, [0.2, 1) → 12 %, above 1 → 36 %)."""
+    min_kept: int = 40
+    """When fewer points pass the filter, the ``min_kept`` valid points of lowest σ_r / r are kept
+    (far-only views are then tracked with their best depth instead of being lost)."""
     min_depth_m: float = 0.1
     """Points closer than this are dropped (always, also without the filter)."""
     max_depth_m: float = 100.0
@@ -95,6 +104,8 @@ class AlignmentConfig:
     """Kernel width in Mahalanobis units."""
     iterations: int = 10
     """Gauss-Newton iterations of the refinement."""
+    scale_covariance: bool = True
+    """Scale the pose covariance by the a-posteriori variance factor when it exceeds 1."""
     seed: int = 0
     """Seed of the RANSAC sampler (runs are reproducible)."""
 

@@ -8,8 +8,9 @@ covariance is
     Σ = σ_r² · r̂r̂ᵀ + σ_⊥² · (I − r̂r̂ᵀ),    σ_⊥ = r · σ_match · (lat_range / H)
 
 (long along the viewing ray, thin across it).  The uncertainty filter of the paper drops points
-with σ_r above ``max_depth_sigma_m`` or σ_r / r above ``max_relative_depth_sigma``; with
-``filter: false`` (the ablation) only invalid and out-of-range depths are dropped.
+with σ_r above ``max_depth_sigma_m`` or σ_r / r above ``max_relative_depth_sigma`` (keeping at
+least the ``min_kept`` most certain ones); with ``filter: false`` (the ablation) only invalid and
+out-of-range depths are dropped.
 """
 
 from __future__ import annotations
@@ -110,6 +111,10 @@ def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, basel
     keep = ok.copy()
     if cfg.filter:
         keep &= (s_r <= cfg.max_depth_sigma_m) & (s_r <= cfg.max_relative_depth_sigma * r)
+        if keep.sum() < cfg.min_kept:
+            rel = np.where(ok, s_r / np.where(ok, r, 1.0), np.inf)
+            best = np.argsort(rel)[:cfg.min_kept]
+            keep[best[np.isfinite(rel[best])]] = True
     across = r * cfg.match_sigma_px * (lat_range(fov_deg) / depth.shape[0])
     cov = ray_covariances(rays, np.where(ok, s_r, 1.0), np.where(ok, across, 1.0))
     return LiftedPoints(rays * r[:, None], cov, r, s_r, keep, invalid=int((~ok).sum()),

@@ -6,7 +6,7 @@ every face, one per grid cell by Shi-Tomasi corner score, but only inside the fa
 (the directions for which that face is the most aligned), so every direction of the sphere is
 sampled once.  Dense flow is computed on each face in both directions and refined by Lucas-Kanade
 at the keypoints only (``refine_window``; cheap, and several times more precise than a coarse DIS
-preset).  A keypoint is matched when its end point stays on the (overlapping) face and the
+preset; the dense flow itself may run on downscaled faces, ``flow_scale``).  A keypoint is matched when its end point stays on the (overlapping) face and the
 backward flow brings it back within ``fb_threshold_px``.  A keypoint that fails on its own face
 is tracked again from its position on the neighbouring face it is closest to (re-projection; with
 the overlap it lies well inside that face).  End points that leave that face too are *counted*
@@ -46,13 +46,15 @@ class FaceView:
     """One frame on the cubemap: grey faces and keypoints.
 
     faces: (6, N, N) uint8 grey; kp_face: (K,) int face index; kp_xy: (K, 2) float face pixel
-    index coordinates; kp_rays: (K, 3) unit rays in the camera frame.
+    index coordinates; kp_rays: (K, 3) unit rays in the camera frame; flow_faces: the faces at
+    the dense flow's resolution (``flow_scale``; the same array when 1).
     """
 
     faces: np.ndarray
     kp_face: np.ndarray
     kp_xy: np.ndarray
     kp_rays: np.ndarray
+    flow_faces: np.ndarray
 
     @property
     def num_keypoints(self) -> int:
@@ -132,6 +134,7 @@ class CubemapMatcher:
         self._grid_px = self._cell * cfg.grid_cells
         valid = self.projector.face_valid[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
         self._valid_core = valid
+        self._flow_size = max(1, int(round(size * cfg.flow_scale)))
 
     @property
     def face_size(self) -> int:
@@ -145,8 +148,10 @@ class CubemapMatcher:
         return slice(max(lo, 0), min(hi, self.cube.face_size))
 
     def grey_faces(self, rgb: np.ndarray) -> np.ndarray:
-        """ERP RGB (H, W, 3) uint8 → grey faces (6, N, N) uint8."""
+        """ERP RGB (H, W, 3) uint8 → grey faces (6, N, N) uint8, smoothed by ``blur_sigma_px``."""
         grey = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
+        if self.cfg.blur_sigma_px > 0:
+            grey = cv2.GaussianBlur(grey, (0, 0), self.cfg.blur_sigma_px)
         return self.projector.erp_to_faces(grey)
 
     def view(self, rgb: np.ndarray) -> FaceView:
@@ -154,7 +159,20 @@ class CubemapMatcher:
         faces = self.grey_faces(rgb)
         face, xy = self.keypoints(faces)
         rays = face_pixel_to_ray(face, xy[:, 0], xy[:, 1], self.cube)
-        return FaceView(faces, face, xy, rays)
+        return FaceView(faces, face, xy, rays, self._flow_resolution(faces))
+
+    def _flow_resolution(self, faces: np.ndarray) -> np.ndarray:
+        if self._flow_size == self.face_size:
+            return faces
+        size = (self._flow_size, self._flow_size)
+        return np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in faces])
+
+    def _sample_flow(self, flow: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
+        """Flow in face pixels at face coordinates, from a dense flow at the flow resolution."""
+        s = self._flow_size / self.face_size
+        if s == 1.0:
+            return sample_faces(flow, face, xy)
+        return sample_faces(flow, face, (xy + 0.5) * s - 0.5) / s
 
     def keypoints(self, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Best Shi-Tomasi corner per grid cell of each face's core.
@@ -200,10 +218,10 @@ class CubemapMatcher:
 
     def _track(self, ref: FaceView, tgt: FaceView, fwd, bwd, face, xy):
         """Flow + refinement from face points (M,) of ``ref``; returns (end points, on_face, fb_ok)."""
-        xy1 = xy + sample_faces(fwd, face, xy)
+        xy1 = xy + self._sample_flow(fwd, face, xy)
         xy1, ok1 = self._refine(ref.faces, tgt.faces, face, xy, xy1)
         on_face = self._on_face(face, xy1)
-        back = xy1 + sample_faces(bwd, face, xy1)
+        back = xy1 + self._sample_flow(bwd, face, xy1)
         back, ok2 = self._refine(tgt.faces, ref.faces, face, xy1, back)
         fb_ok = ok1 & ok2 & (np.linalg.norm(back - xy, axis=-1) < self.cfg.fb_threshold_px)
         return xy1, on_face, fb_ok
@@ -224,7 +242,7 @@ class CubemapMatcher:
         near the border) is tracked again from its position on the neighbouring face it is closest
         to, where it lies well inside (``reprojected``).
         """
-        n = self.face_size
+        n = self._flow_size
         k = ref.num_keypoints
         if k == 0:
             empty = np.zeros((0,), np.int64)
@@ -233,8 +251,8 @@ class CubemapMatcher:
         faces = np.unique(ref.kp_face)
         fwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
         bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
-        fwd[faces] = self.flow(ref.faces[faces], tgt.faces[faces])
-        bwd[faces] = self.flow(tgt.faces[faces], ref.faces[faces])
+        fwd[faces] = self.flow(ref.flow_faces[faces], tgt.flow_faces[faces])
+        bwd[faces] = self.flow(tgt.flow_faces[faces], ref.flow_faces[faces])
         face, xy0 = ref.kp_face.copy(), ref.kp_xy.copy()
         xy1, on_face, fb_ok = self._track(ref, tgt, fwd, bwd, face, xy0)
         retry = np.nonzero(~(on_face & fb_ok))[0]

@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from omnivo import __version__
-from omnivo.errors import OmnivoError, SequenceError
+from omnivo.errors import InputError, OmnivoError, SequenceError
 from .config import OdometryConfig, load_config
 from .odometry import FrameResult, Odometry, RunResult
 
@@ -97,7 +97,10 @@ def _trajectory_metrics(seq, run: RunResult) -> dict | None:
 
     ref = PoseTrajectory3D(poses_se3=list(seq.gt_poses[run.indices]), timestamps=run.timestamps.copy())
     est = PoseTrajectory3D(poses_se3=list(run.poses), timestamps=run.timestamps.copy())
-    return evaluate(ref, est).to_dict()
+    try:
+        return evaluate(ref, est).to_dict()
+    except InputError as exc:  # e.g. a degenerate (collapsed) trajectory: report it, keep the outputs
+        return {"error": str(exc)}
 
 
 def _check_inputs(seq, cfg: OdometryConfig) -> None:

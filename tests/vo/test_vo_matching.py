@@ -14,6 +14,8 @@ from vo_scene import BoxRoom
 
 H, W = 128, 256
 ERP_PX_DEG = 360.0 / W
+SHARP = MatchingConfig(blur_sigma_px=0.0)
+"""The ray-cast room has no sensor noise: no smoothing, so the matches can be checked to 0.15 px."""
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +49,7 @@ class TestAutoFaceSize:
 class TestKeypoints:
     def test_every_face_contributes_inside_its_core(self, pair):
         _, _, _, b0, _ = pair
-        m = CubemapMatcher(MatchingConfig(grid_cells=6), H, W, None, make_flow(FlowConfig()))
+        m = CubemapMatcher(MatchingConfig(grid_cells=6, blur_sigma_px=0.0), H, W, None, make_flow(FlowConfig()))
         v = m.view(b0)
         assert set(np.unique(v.kp_face)) == set(range(NUM_FACES))
         assert v.num_keypoints > 0.9 * NUM_FACES * 36
@@ -59,7 +61,7 @@ class TestKeypoints:
 class TestMatch:
     def test_matches_are_correct_also_across_face_borders(self, pair):
         room, T0, T1, b0, b1 = pair
-        m = CubemapMatcher(MatchingConfig(), H, W, None, make_flow(FlowConfig()))
+        m = CubemapMatcher(SHARP, H, W, None, make_flow(FlowConfig()))
         v0, v1 = m.view(b0), m.view(b1)
         res = m.match(v0, v1)
         assert len(res) > 0.8 * v0.num_keypoints
@@ -75,7 +77,7 @@ class TestMatch:
         room, T0, _, b0, _ = pair
         T2 = T0 @ make_pose(exp_so3(np.array([0.0, np.radians(8.0), 0.0])), [0.0, 0.0, 0.0])
         b2, _, _ = room.render(T2, H, W)
-        m = CubemapMatcher(MatchingConfig(face_fov_deg=100.0), H, W, None, make_flow(FlowConfig()))
+        m = CubemapMatcher(MatchingConfig(face_fov_deg=100.0, blur_sigma_px=0.0), H, W, None, make_flow(FlowConfig()))
         v0 = m.view(b0)
         res = m.match(v0, m.view(b2))
         truth = true_target_rays(room, T0, T2, v0.kp_rays)
