@@ -1,8 +1,9 @@
 """Smooth collision-free camera trajectories through a scene's free space.
 
-A look-ahead wanderer moves the rig at a fixed height: every frame it tries a fan of yaw rates
-(|ω| ≤ ``max_yaw_rate_deg``), rolls each arc ``lookahead_s`` ahead, and keeps the one that stays
-clear of the scene (Open3D distance query) while following a slowly drifting preferred turn rate.
+A look-ahead wanderer moves the rig at a fixed height: every frame it tries a fan of target yaw
+rates (|ω| ≤ ``max_yaw_rate_deg``, reached at ``max_yaw_accel_deg``), rolls each arc
+``lookahead_m`` ahead, and steers along the one that stays clear of the scene longest (Open3D
+distance query; ties: more clearance, then a slowly drifting preferred turn rate).
 Yaw acceleration and speed changes are bounded, so the path is smooth; speed drops towards
 ``slowdown × speed`` near obstacles.  Small roll/pitch wobble and a height bob are added.
 Every frame is then checked: the capsule around the two cameras must be free
@@ -24,6 +25,8 @@ START_CANDIDATES = 40
 """Random start points tried; the one with the most clearance wins."""
 SLOWDOWN_MARGIN = 0.6
 """Free margin (m) beyond the capsule below which the speed drops towards ``slowdown × speed``."""
+MIN_FREE_M = 0.5
+"""The wanderer is stuck when no arc stays free for this length (m)."""
 HEADING_PROBES = 16
 """Horizontal directions probed for the most open start heading."""
 
@@ -52,7 +55,8 @@ class TrajectoryConfig:
     """Vertical bob amplitude (m)."""
     clearance: float = 0.3
     """Capsule radius (m) that must stay free around the two cameras at every frame."""
-    lookahead_s: float = 1.5
+    lookahead_m: float = 2.5
+    """Length (m) of the look-ahead arcs (longer arcs see dead ends earlier)."""
     candidates: int = 11
     """Yaw rates tried per frame."""
 
@@ -89,12 +93,37 @@ def _start(scene, rng: np.random.Generator, need: float) -> tuple[np.ndarray, fl
     return p, float(yaws[int(np.argmax(free))])
 
 
-def _arcs(p: np.ndarray, yaw: float, speed: float, rates: np.ndarray, horizon: float) -> np.ndarray:
-    """Points (K, S, 3) along arcs of constant yaw rate from p, every LOOKAHEAD_STEP_S."""
-    t = np.arange(1, int(round(horizon / LOOKAHEAD_STEP_S)) + 1) * LOOKAHEAD_STEP_S
-    step = speed * LOOKAHEAD_STEP_S
-    yaws = yaw + rates[:, None] * t[None, :]
-    return p[None, None, :] + np.cumsum(_forward(yaws) * step, axis=1)
+def _arcs(p: np.ndarray, yaw: float, rate: float, speed: float, targets: np.ndarray, accel: float,
+          horizon: float) -> np.ndarray:
+    """Points (K, S, 3) every LOOKAHEAD_STEP_S along arcs whose yaw rate ramps from ``rate`` to each
+    target rate at ``accel`` (rad/s²) and then holds, at constant ``speed``."""
+    t = np.arange(1, max(int(round(horizon / LOOKAHEAD_STEP_S)), 1) + 1) * LOOKAHEAD_STEP_S
+    rates = rate + np.clip(targets[:, None] - rate, -accel * t[None, :], accel * t[None, :])
+    yaws = yaw + np.cumsum(rates * LOOKAHEAD_STEP_S, axis=1)
+    return p[None, None, :] + np.cumsum(_forward(yaws) * (speed * LOOKAHEAD_STEP_S), axis=1)
+
+
+def _steer(scene, p: np.ndarray, yaw: float, w: float, v: float, w_pref: float, baseline: float,
+           cfg: TrajectoryConfig) -> tuple[float, float] | None:
+    """Target yaw rate and the fraction (0–1] of the look-ahead it keeps free, or None when stuck.
+
+    Arcs are ranked by their collision-free length, then clearance, then closeness to ``w_pref``.
+    """
+    w_max = np.radians(cfg.max_yaw_rate_deg)
+    targets = np.linspace(-w_max, w_max, cfg.candidates)
+    speed = max(v, cfg.min_speed)
+    arcs = _arcs(p + np.array([0.0, -baseline / 2, 0.0]), yaw, w, speed, targets,
+                 np.radians(cfg.max_yaw_accel_deg), cfg.lookahead_m / speed)
+    clear = _distances(scene, arcs.reshape(-1, 3)).reshape(arcs.shape[:2]) - baseline / 2 - cfg.clearance
+    blocked = clear <= 0
+    free_steps = np.where(blocked.any(axis=1), blocked.argmax(axis=1), clear.shape[1])
+    free = free_steps / clear.shape[1]
+    margin = np.array([c[:max(n, 1)].min() for c, n in zip(clear, free_steps)])
+    score = 2.0 * free + np.minimum(margin, 1.0) * 0.5 - 0.3 * np.abs(targets - w_pref) / w_max
+    k = int(np.argmax(score))
+    if free[k] * cfg.lookahead_m < MIN_FREE_M:
+        return None
+    return float(targets[k]), float(free[k] * min(margin[k] / SLOWDOWN_MARGIN, 1.0))
 
 
 def _wobble(rng: np.random.Generator, times: np.ndarray, amplitude: float) -> np.ndarray:
@@ -115,25 +144,17 @@ def plan_trajectory(scene, rng: np.random.Generator, frames: int, baseline: floa
     p, yaw = start
     dt = 1.0 / cfg.fps
     w_max, dw_max = np.radians(cfg.max_yaw_rate_deg), np.radians(cfg.max_yaw_accel_deg) * dt
-    rates = np.linspace(-w_max, w_max, cfg.candidates)
-    lift = np.array([0.0, -baseline / 2, 0.0])
     cruise_drift = _wobble(rng, np.arange(frames) * dt, cfg.speed_variation)
     w, v, w_pref = 0.0, cfg.speed, 0.0
     positions, yaws, speeds = [p.copy()], [yaw], []
     for i in range(1, frames):
         w_pref = float(np.clip(w_pref + rng.normal(0, 0.3 * w_max * np.sqrt(dt)), -w_max, w_max))
-        allowed = rates[np.abs(rates - w) <= dw_max + 1e-9]
-        allowed = np.unique(np.clip(np.r_[allowed, w - dw_max, w, w + dw_max], -w_max, w_max))
-        arcs = _arcs(p + lift, yaw, max(v, cfg.min_speed), allowed, cfg.lookahead_s)
-        clear = _distances(scene, arcs.reshape(-1, 3)).reshape(arcs.shape[:2]) - baseline / 2
-        margin = clear.min(axis=1) - r
-        score = np.minimum(margin, 1.0) - 0.3 * np.abs(allowed - w_pref) / w_max
-        k = int(np.argmax(np.where(margin > 0, score, -np.inf))) if np.any(margin > 0) else -1
-        if k < 0:
+        steer = _steer(scene, p, yaw, w, v, w_pref, baseline, cfg)
+        if steer is None:
             return None
-        w = float(allowed[k])
-        cruise = cfg.speed * (1.0 + cruise_drift[i])
-        target = cruise * float(np.clip(margin[k] / SLOWDOWN_MARGIN, cfg.slowdown, 1.0))
+        target_rate, openness = steer
+        w = float(np.clip(w + np.clip(target_rate - w, -dw_max, dw_max), -w_max, w_max))
+        target = cfg.speed * (1.0 + cruise_drift[i]) * max(openness, cfg.slowdown)
         v = float(np.clip(np.clip(target, v - cfg.max_accel * dt, v + cfg.max_accel * dt),
                           cfg.min_speed, cfg.max_speed))
         yaw += w * dt
