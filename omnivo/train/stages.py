@@ -37,7 +37,9 @@ class Stage(Protocol):
         """Typed model config → plain dict stored in checkpoints."""
 
     def build_model(self, cfg: Any) -> nn.Module:
-        """A freshly initialised model (frozen parts already loaded and frozen)."""
+        """A freshly initialised model; frozen parts already loaded, with ``requires_grad=False``
+        (DDP expects a gradient for every trainable parameter) and, if they hold normalisation
+        statistics, kept in eval mode by the model's own ``train()``."""
 
     def build_datasets(self, section: Mapping[str, Any], seed: int, where: str) -> tuple[Dataset, Dataset | None]:
         """(train, val) datasets of dict samples; a train dataset with ``set_epoch(epoch)`` gets

@@ -84,12 +84,21 @@ class TestRayEmbedding:
         out = emb(ll)[0, :, 0]
         assert torch.allclose(out[:, 0], out[:, 1], atol=1e-4)
 
-    def test_tokens_average_patches(self):
+    def test_tokens_embed_patch_centres(self):
         emb = RayEmbedding()
         ll = lonlat_map(32, 64)[None]
         tok = emb.tokens(ll, 16)
         assert tok.shape == (1, 8, emb.out_channels)
-        assert torch.allclose(tok[0, 0], emb(ll)[0, :, :16, :16].mean(dim=(1, 2)), atol=1e-6)
+        centre = torch.tensor([-math.pi + math.pi / 4, -math.pi / 4]).view(1, 2, 1, 1)  # first patch
+        assert torch.allclose(tok[0, 0], emb(centre)[0, :, 0, 0], atol=1e-4)  # float32 atan2
+
+    def test_token_centre_across_the_seam(self):
+        """A patch straddling ±180° gets the centre 180°, not the arithmetic mean 0°."""
+        emb = RayEmbedding()
+        lon = torch.tensor([math.pi - 0.1, -math.pi + 0.1]).view(1, 1, 1, 2).expand(1, 1, 2, 2)
+        ll = torch.cat([lon, torch.zeros_like(lon)], dim=1)
+        expected = emb(torch.tensor([math.pi, 0.0]).view(1, 2, 1, 1))[0, :, 0, 0]
+        assert torch.allclose(emb.tokens(ll, 2)[0, 0], expected, atol=1e-5)
 
     def test_bad_crop(self):
         with pytest.raises(ValueError, match="crop"):

@@ -59,9 +59,17 @@ class RayEmbedding(nn.Module):
         return emb
 
     def tokens(self, lonlat: torch.Tensor, patch_size: int) -> torch.Tensor:
-        """Embedding averaged over each patch: (B, 2, H, W) → tokens (B, (H/p)·(W/p), C)."""
-        pooled = F.avg_pool2d(self(lonlat), patch_size, patch_size)
-        return pooled.flatten(2).transpose(1, 2)
+        """Embedding of each patch's centre direction: (B, 2, H, W) → tokens (B, (H/p)·(W/p), C).
+
+        The centre is the patch's mean latitude and circular-mean longitude (correct even for a
+        patch across the ±180° seam); embedding p²× fewer points than the pixels is what makes
+        this cheap.
+        """
+        lon, lat = lonlat.float().unbind(1)
+        pool = lambda x: F.avg_pool2d(x[:, None], patch_size, patch_size)[:, 0]  # noqa: E731
+        centre_lon = torch.atan2(pool(torch.sin(lon)), pool(torch.cos(lon)))
+        centre = torch.stack([centre_lon, pool(lat)], dim=1)
+        return self(centre).flatten(2).transpose(1, 2)
 
 
 def lonlat_map(height: int, width: int, fov_deg: Sequence[float] | None = None,
