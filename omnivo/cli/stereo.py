@@ -25,7 +25,7 @@ from omnivo.errors import InputError
 from omnivo.geometry.erp import lat_range
 from omnivo.geometry.spherical_stereo import depth_to_disparity, depth_to_points
 
-DISPLAY_NEAR_DEPTH_M = 0.5
+DISPLAY_NEAR_DEPTH_M = 1.0
 """Nearest depth of the colour scales (lightest colour)."""
 
 DISPLAY_FAR_DEPTH_M = 20.0

@@ -6,9 +6,10 @@ Per image, on the pixels with valid ground truth (GT disparity finite and > 0):
   error of a zero-disparity guess, e = |d_gt|, so sparse output is not rewarded.
 - ``mae``, ``rmse``; ``bp1``/``bp2``: share of pixels with e ≥ 1 / ≥ 2 px; ``d1``: share with
   e > 3 px and e > 5 % of d_gt (KITTI D1).
-- Depth (m), on pixels where both the estimate and the GT depth are valid (a missing estimate has
-  no finite depth error; ``coverage`` reports the share of GT pixels with an estimate instead):
-  ``depth_mae``, ``depth_rmse``, ``depth_absrel`` = mean |r − r_gt| / r_gt.
+- Depth (m), on pixels where both the estimate and the GT depth are valid and the GT depth is at
+  most DEPTH_CAP_M, with the estimate clipped to DEPTH_CAP_M (a near-zero disparity error far away is
+  an unbounded depth error; a missing estimate has none, ``coverage`` reports the share of GT pixels
+  with an estimate instead): ``depth_mae``, ``depth_rmse``, ``depth_absrel`` = mean |r − r_gt| / r_gt.
 - Sparsification (on pixels with an estimate): remove the share f of pixels with the largest
   uncertainty and take the MAE of the rest, S(f), for f = 0, 1/N, …, (N−1)/N
   (:data:`SPARSIFICATION_STEPS` = N). The oracle O(f) removes the largest errors first. Both curves are
@@ -37,6 +38,9 @@ D1_ABS_PX = 3.0
 
 D1_REL = 0.05
 """… and above this share of the GT disparity."""
+
+DEPTH_CAP_M = 50.0
+"""Depth figures use GT depths up to this and clip estimates to it (as KITTI caps at 80 m)."""
 
 SPARSIFICATION_STEPS = 100
 """Number of removal fractions f = k / N of the sparsification curve."""
@@ -118,6 +122,7 @@ def _disparity_figures(e: np.ndarray, gt: np.ndarray) -> dict[str, float]:
 
 def _depth_figures(depth, gt_depth, mask) -> dict[str, float]:
     r, r_gt = np.asarray(depth, np.float64)[mask], np.asarray(gt_depth, np.float64)[mask]
+    r = np.minimum(r, DEPTH_CAP_M)
     if r.size == 0:
         return {}
     err = np.abs(r - r_gt)
@@ -147,7 +152,7 @@ def pair_metrics(disparity, valid, gt_disparity, *, depth=None, gt_depth=None, u
     out["coverage"] = float(has.mean())
     if depth is not None and gt_depth is not None:
         gd = np.asarray(gt_depth)
-        both = gt_ok & valid & np.isfinite(gd) & (gd > 0) & (np.asarray(depth) > 0)
+        both = gt_ok & valid & np.isfinite(gd) & (gd > 0) & (gd <= DEPTH_CAP_M) & (np.asarray(depth) > 0)
         out.update(_depth_figures(depth, gt_depth, both))
     if uncertainty is not None and has.any():
         u = np.asarray(uncertainty, np.float64)[gt_ok][has]

@@ -32,6 +32,11 @@ SGBM_NUM_DISPARITY_STEP = 16
 SGBM_MODES = {"sgbm": cv2.STEREO_SGBM_MODE_SGBM, "hh": cv2.STEREO_SGBM_MODE_HH,
               "3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY, "hh4": cv2.STEREO_SGBM_MODE_HH4}
 
+OCCLUSION_JUMP_PX = 1.0
+OCCLUSION_SLOPE = 0.25
+"""Hole filling: a disparity difference across a hole above JUMP + SLOPE · hole length (px) is an
+occlusion edge (background fill); below it the hole is interpolated (a smooth surface)."""
+
 REFINE_EPS = 1e-3
 """Regulariser of the Gauss-Newton normal equation (grey levels² per pixel): no step on flat image."""
 
@@ -75,7 +80,7 @@ class MatchingConfig:
     gain_normalise: bool = True
     """Scale the top image's grey levels to the bottom image's mean (cameras differ in gain)."""
     guided_radius: int = 4
-    """Radius (px) of the guided filter that snaps disparity edges to image edges (0 = off)."""
+    """Radius (px) of the edge-aware guided filter on the disparity, guided by the bottom image (0 = off)."""
     guided_eps: float = 1e-3
     """Guided-filter regulariser (guide in [0, 1]): larger smooths across weaker image edges."""
     refine_iterations: int = 2
@@ -91,11 +96,11 @@ class MatchingConfig:
     """Median filter on the refined disparity (3 or 5; 0/1 = off)."""
     uncertainty_floor: float = 0.02
     """Smallest uncertainty reported (px)."""
-    uncertainty_weights: tuple[float, ...] = (0.6045, -0.1106, 0.6202, -0.7903, 0.2189, -0.0839, 0.0215, 0.0454,
-                                              0.1360, 1.2226)
+    uncertainty_weights: tuple[float, ...] = (0.6086, -0.1083, 0.6152, -0.7555, 0.2106, -0.0854, 0.0207, 0.0427,
+                                              0.1284, 1.2347)
     """Weights of the log-linear uncertainty model, one per :data:`EVIDENCE_FEATURES` entry (fitted by
     ``tools/calibrate_stereo_uncertainty.py`` on 60 tuning pairs: ``omnivo synth pairs --count 60 --seed 1000``)."""
-    uncertainty_bias: float = -0.8007
+    uncertainty_bias: float = -0.8204
     """Bias of the log-linear uncertainty model (log px; same fit, median |error| / σ = 0.6745)."""
 
     def __post_init__(self):
@@ -137,11 +142,13 @@ def sgbm_disparity(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def fill_holes_along_columns(disparity: np.ndarray, valid: np.ndarray, rows: np.ndarray | None = None):
-    """Fill invalid pixels of each column with the smaller of the nearest valid values above/below.
+    """Fill invalid pixels of each column (epipolar line) from the nearest valid pixels above and below.
 
-    Background filling along the epipolar line: pixels failing the left-right check are mostly
-    occluded ones, which belong to the farther surface. disparity, valid: (H, W); rows: optional
-    (H,) bool, the rows that may be filled and used (default all).
+    A hole between two valid pixels whose disparities differ by more than OCCLUSION_JUMP_PX plus
+    OCCLUSION_SLOPE per hole pixel is an occlusion (the band next to a nearer surface that the other
+    camera cannot see): it takes the background, the smaller of the two. Other holes (texture-less or
+    ambiguous patches) are interpolated linearly between the two. Holes open at one end take the one
+    neighbour. disparity, valid: (H, W); rows: optional (H,) bool, the rows that may be filled and used.
     Returns (filled (H, W) float32, filled_mask (H, W) bool, spread (H, W) float32 = |above − below|
     at filled pixels with both neighbours, 0 elsewhere). Columns without a valid pixel stay unfilled.
     """
@@ -152,13 +159,18 @@ def fill_holes_along_columns(disparity: np.ndarray, valid: np.ndarray, rows: np.
     above = np.maximum.accumulate(np.where(ok, r, -1), axis=0)
     below = np.minimum.accumulate(np.where(ok, r, h)[::-1], axis=0)[::-1]
     cols = np.arange(w, dtype=np.int32)[None, :]
-    inf = np.float32(np.inf)
-    d_above = np.where(above >= 0, disparity[np.maximum(above, 0), cols], inf)
-    d_below = np.where(below < h, disparity[np.minimum(below, h - 1), cols], inf)
-    fill = np.minimum(d_above, d_below)
-    to_fill = ~ok & rows[:, None] & np.isfinite(fill)
-    both = to_fill & np.isfinite(d_above) & np.isfinite(d_below)
-    spread = np.where(both, np.abs(np.where(both, d_above, 0) - np.where(both, d_below, 0)), 0.0)
+    has_a, has_b = above >= 0, below < h
+    d_a = disparity[np.maximum(above, 0), cols]
+    d_b = disparity[np.minimum(below, h - 1), cols]
+    both = has_a & has_b
+    jump = np.abs(d_a - d_b)
+    length = (below - above).astype(np.float32)
+    occluded = jump > OCCLUSION_JUMP_PX + OCCLUSION_SLOPE * length
+    t = (r - above) / np.maximum(length, 1.0)
+    inside = np.where(occluded, np.minimum(d_a, d_b), d_a + t * (d_b - d_a))
+    fill = np.where(both, inside, np.where(has_a, d_a, d_b))
+    to_fill = ~ok & rows[:, None] & (has_a | has_b)
+    spread = np.where(to_fill & both, jump, 0.0)
     return np.where(to_fill, fill, disparity).astype(np.float32), to_fill, spread.astype(np.float32)
 
 
@@ -221,10 +233,11 @@ def grey_pair(top: np.ndarray, bottom: np.ndarray, cfg: MatchingConfig) -> tuple
 
 
 def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float) -> np.ndarray:
-    """He et al.'s guided filter: ``src`` (H, W) filtered with the edges of ``guide`` (H, W), float32.
+    """He et al.'s guided filter: ``src`` (H, W) smoothed where ``guide`` (H, W) is flat, not across its edges.
 
     Locally src ≈ a · guide + b over (2r+1)² windows: flat guide regions are averaged, and a
-    disparity step next to an image edge moves onto the edge.
+    disparity step near an image edge gets its sharp part on the edge (the fattened band is averaged
+    into the background side instead of staying a wrong plateau).
     """
     size = 2 * radius + 1
     mean_i, mean_p = box(guide, size), box(src, size)

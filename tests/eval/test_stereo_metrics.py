@@ -56,6 +56,14 @@ class TestPairMetrics:
         assert m["depth_rmse"] == pytest.approx(np.sqrt((0.25 ** 2 + 0.1 ** 2) / 3))
         assert m["depth_absrel"] == pytest.approx(0.45 / 3)
 
+    def test_depth_cap(self):
+        gt = np.array([[10.0, 10.0, 10.0]])
+        gt_depth = np.array([[2.0, 80.0, 40.0]])
+        depth = np.array([[3.0, 90.0, 1e6]])
+        m = sm.pair_metrics(gt, np.ones((1, 3), bool), gt, depth=depth, gt_depth=gt_depth)
+        # GT beyond the cap (80 m) is left out; the far estimate is clipped to the cap (50 m)
+        assert m["depth_mae"] == pytest.approx((1.0 + (sm.DEPTH_CAP_M - 40.0)) / 2)
+
     def test_empty(self):
         assert sm.pair_metrics(np.ones((2, 2)), np.ones((2, 2), bool), np.zeros((2, 2))) == {}
 
