@@ -188,15 +188,18 @@ class _Hits:
     cos: np.ndarray
 
 
-def _trace(scene, origin: np.ndarray, dirs: np.ndarray, cfg: RenderConfig) -> _Hits:
-    out = scene.raycaster().cast_rays(_tensor(_rays6(origin, dirs)), nthreads=cfg.nthreads)
+def _trace(scene, origins: np.ndarray, dirs: np.ndarray, cfg: RenderConfig) -> _Hits:
+    """Cast rays from origins ((3,) or (N, 3)) along dirs (N, 3)."""
+    out = scene.raycaster().cast_rays(_tensor(_rays6(origins, dirs)), nthreads=cfg.nthreads)
     t = out["t_hit"].numpy()
     idx = np.flatnonzero(np.isfinite(t))
     n = out["primitive_normals"].numpy()[idx]
-    cosd = dot3(n, dirs[idx])
+    d = dirs[idx]
+    cosd = dot3(n, d)
     n[cosd > 0] *= -1
     tri = out["primitive_ids"].numpy()[idx].astype(np.int64)
-    return _Hits(t=t, idx=idx, normals=n, points=origin + dirs[idx] * t[idx, None], triangles=tri,
+    o = origins if np.ndim(origins) == 1 else origins[idx]
+    return _Hits(t=t, idx=idx, normals=n, points=o + d * t[idx, None], triangles=tri,
                  materials=scene.tri_material[tri], cos=np.abs(cosd))
 
 
@@ -240,45 +243,74 @@ def edge_pixels(material: np.ndarray, depth: np.ndarray, normals: np.ndarray) ->
     return edge
 
 
-def _antialias(scene, rad: np.ndarray, edge_idx: np.ndarray, origin, R, cfg: RenderConfig, pixel_angle) -> None:
-    """Replace the radiance of edge pixels (flat indices) by the mean of centre + sub-pixel samples."""
-    h, w = cfg.height, cfg.width
-    v, u = np.divmod(edge_idx, w)
+def _camera_rays(poses: np.ndarray, u: np.ndarray, v: np.ndarray, cam: np.ndarray,
+                 cfg: RenderConfig) -> tuple[np.ndarray, np.ndarray]:
+    """World origins and directions (N, 3) of rays through index pixel coords (u, v) of cameras ``cam``."""
+    dirs = np.empty((u.size, 3), dtype=np.float32)
+    local = pixel_to_ray(u, v, cfg.width, cfg.height, cfg.fov_deg).astype(np.float32)
+    for k in np.unique(cam):
+        sel = cam == k
+        dirs[sel] = apply3(local[sel], poses[k, :3, :3])
+    return poses[cam, :3, 3].astype(np.float32), dirs
+
+
+def _antialias(scene, rad: np.ndarray, edge_idx: np.ndarray, poses: np.ndarray, cfg: RenderConfig,
+               pixel_angle: float) -> None:
+    """Replace the radiance of edge pixels (flat indices over all cameras) by the mean of the centre
+    and SUBPIXEL_OFFSETS samples."""
+    n = cfg.height * cfg.width
+    cam, pix = np.divmod(edge_idx, n)
+    v, u = np.divmod(pix, cfg.width)
     off = np.asarray(SUBPIXEL_OFFSETS, dtype=np.float64)
-    uu, vv = (u[None, :] + off[:, :1]).ravel(), (v[None, :] + off[:, 1:]).ravel()
-    dirs = apply3(pixel_to_ray(uu, vv, w, h, cfg.fov_deg).astype(np.float32), R)
-    sub = _shade(scene, _trace(scene, origin, dirs, cfg), dirs, cfg, pixel_angle)[0].reshape(len(off), -1, 3)
+    origins, dirs = _camera_rays(poses, (u[None, :] + off[:, :1]).ravel(), (v[None, :] + off[:, 1:]).ravel(),
+                                 np.tile(cam, len(off)), cfg)
+    sub = _shade(scene, _trace(scene, origins, dirs, cfg), dirs, cfg, pixel_angle)[0].reshape(len(off), -1, 3)
     rad[edge_idx] = (rad[edge_idx] + sub.sum(axis=0)) / np.float32(len(off) + 1)
 
 
-def render_view(scene, T_world_cam: np.ndarray, cfg: RenderConfig) -> View:
-    """Render one ERP camera at pose ``T_world_cam`` (4, 4) → ``View``.
+def render_cameras(scene, poses: np.ndarray, cfg: RenderConfig) -> list[View]:
+    """Render ERP cameras at poses T_world_cam (K, 4, 4) → K ``View`` s (one batch of rays).
 
     Ground truth comes from the pixel-centre rays; with ``cfg.antialias`` the colour of edge
     pixels (``view_edges``: material, shadow, depth or normal changes) averages the centre and
     ``SUBPIXEL_OFFSETS`` samples.
     """
+    poses = np.asarray(poses, dtype=np.float64).reshape(-1, 4, 4)
     h, w = cfg.height, cfg.width
-    R = np.asarray(T_world_cam[:3, :3], dtype=np.float32)
-    origin = np.asarray(T_world_cam[:3, 3], dtype=np.float32)
-    dirs = apply3(_rays(h, w, cfg.fov_deg), R)
+    n, k = h * w, poses.shape[0]
+    base = _rays(h, w, cfg.fov_deg)
+    dirs = np.concatenate([apply3(base, T[:3, :3]) for T in poses])
+    origins = np.repeat(poses[:, :3, 3].astype(np.float32), n, axis=0)
     pixel_angle = lat_range(cfg.fov_deg) / h
-    hits = _trace(scene, origin, dirs, cfg)
+    hits = _trace(scene, origins, dirs, cfg)
     rad, shadow_bits = _shade(scene, hits, dirs, cfg, pixel_angle)
     hit = np.isfinite(hits.t)
+    normals_cam = np.zeros((k * n, 3), dtype=np.float32)
+    cams = hits.idx // n
+    for c in range(k):
+        sel = cams == c
+        normals_cam[hits.idx[sel]] = apply3(hits.normals[sel], poses[c, :3, :3].T)
 
     def grid(values, fill, dtype, channels=()):
-        out = np.full((h * w,) + channels, fill, dtype=dtype)
+        out = np.full((k * n,) + channels, fill, dtype=dtype)
         out[hits.idx] = values
-        return out.reshape((h, w) + channels)
+        return out.reshape((k, h, w) + channels)
 
-    view = View(radiance=rad.reshape(h, w, 3), depth=np.where(hit, hits.t, 0.0).astype(np.float32).reshape(h, w),
-                hit=hit.reshape(h, w), normals=grid(apply3(hits.normals, R.T), 0.0, np.float32, (3,)),
-                points=grid(hits.points, 0.0, np.float32, (3,)), material=grid(hits.materials, -1, np.int32),
-                triangle=grid(hits.triangles, -1, np.int64), shadow=grid(shadow_bits, 0, np.uint8))
+    depth = np.where(hit, hits.t, 0.0).astype(np.float32).reshape(k, h, w)
+    radiance, points = rad.reshape(k, h, w, 3), grid(hits.points, 0.0, np.float32, (3,))
+    material, triangle = grid(hits.materials, -1, np.int32), grid(hits.triangles, -1, np.int64)
+    shadow, normals = grid(shadow_bits, 0, np.uint8), normals_cam.reshape(k, h, w, 3)
+    views = [View(radiance=radiance[c], depth=depth[c], hit=hit.reshape(k, h, w)[c], normals=normals[c],
+                  points=points[c], material=material[c], triangle=triangle[c], shadow=shadow[c]) for c in range(k)]
     if cfg.antialias:
-        _antialias(scene, rad, np.flatnonzero(view_edges(view)), origin, R, cfg, pixel_angle)
-    return view
+        edges = np.concatenate([np.flatnonzero(view_edges(view)) + c * n for c, view in enumerate(views)])
+        _antialias(scene, rad, edges, poses, cfg, pixel_angle)
+    return views
+
+
+def render_view(scene, T_world_cam: np.ndarray, cfg: RenderConfig) -> View:
+    """Render one ERP camera at pose ``T_world_cam`` (4, 4) → ``View`` (see ``render_cameras``)."""
+    return render_cameras(scene, T_world_cam[None], cfg)[0]
 
 
 def view_edges(view: View) -> np.ndarray:
@@ -368,10 +400,11 @@ def pair_ground_truth(scene, rig: Rig, bottom: View, cfg: RenderConfig) -> dict:
 
 
 def render_views(scene, rig: Rig, cfg: RenderConfig) -> tuple[View, View]:
-    """(bottom, top) views of a rig."""
+    """(bottom, top) views of a rig, rendered in one batch."""
     T_top = rig.T_world_cam.copy()
     T_top[:3, 3] = rig.top_center
-    return render_view(scene, rig.T_world_cam, cfg), render_view(scene, T_top, cfg)
+    bottom, top = render_cameras(scene, np.stack([rig.T_world_cam, T_top]), cfg)
+    return bottom, top
 
 
 def render_rig(scene, rig: Rig, cfg: RenderConfig, rng: np.random.Generator, meta: dict | None = None) -> PairSample:
