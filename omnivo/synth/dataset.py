@@ -3,9 +3,10 @@
 Sources: pairs folders (``omnivo.io.pairs``) and sequence folders with depth/ (a frame's depth and
 the sequence's baseline give its disparity; normals come from normals/ when present, else from
 the depth).  Augmentation (``StereoAugment``): a random resize of the whole ERP to a height
-uniform in ``resize_height`` (aspect kept; the paper: 512×256 … 1024×512) — depth is resized (nearest) and the disparity recomputed from it,
-so disparity in pixels scales with the image height and stays exact at every row —, a random crop (paper: 256×256 for stereo) and photometric jitter
-drawn independently per camera.  Every sample carries the crop's field of view, so depth ↔
+uniform in ``resize_height`` (aspect kept; the paper: 512×256 … 1024×512) — depth is resized
+(nearest) and the disparity recomputed from it, so disparity in pixels scales with the image
+height and stays exact at every row —, a random crop (paper: 256×256 for stereo) and photometric
+jitter drawn independently per camera.  Every sample carries the crop's field of view, so depth ↔
 disparity conversions stay exact (``omnivo.geometry.spherical_stereo`` with ``fov_deg``).
 
 A sample is a dict: ``top``, ``bottom`` (3, h, w) float32 in [0, 1]; ``disparity`` (1, h, w)

@@ -2,10 +2,10 @@
 
 Noise is looked up in small periodic volumes made once by spectral synthesis (filtered white
 noise, fixed seed), so a lookup is one vectorised trilinear interpolation: fast enough to texture
-every pixel of a 512×256 pair in a few milliseconds.  Points are (3, N) arrays (one contiguous row per axis: fast); coordinates are in *feature units*: the
-``low`` band has features of about one unit, the ``high`` band about a quarter unit.
-``fbm(p, filter_width)`` fades the high band out where a pixel covers more than a fraction of its
-features (anti-aliasing by band-limiting).
+every pixel of a 512×256 pair in a few milliseconds.  Points are (3, N) arrays (one contiguous
+row per axis: fast); coordinates are in *feature units*: the ``low`` band has features of about
+one unit, the ``high`` band about a quarter unit.  ``fbm(p, filter_width)`` fades the high band
+out where a pixel covers more than a fraction of its features (anti-aliasing by band-limiting).
 """
 
 from __future__ import annotations

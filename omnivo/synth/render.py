@@ -324,7 +324,7 @@ def visible_from(scene, center: np.ndarray, view: View, cfg: RenderConfig) -> np
     idx = np.flatnonzero(view.hit.reshape(-1))
     pts = view.points.reshape(-1, 3)[idx]
     seg = pts - np.asarray(center, dtype=np.float32)
-    length = np.linalg.norm(seg, axis=1)
+    length = np.sqrt(dot3(seg, seg))
     stop = np.clip(1.0 - (VISIBILITY_BIAS[0] + VISIBILITY_BIAS[1] * length) / np.maximum(length, 1e-9), 0.0, 1.0)
     seg = seg * stop[:, None]
     occluded = scene.raycaster().test_occlusions(_tensor(_rays6(np.asarray(center, np.float32), seg)),

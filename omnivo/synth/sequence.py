@@ -125,7 +125,8 @@ def plan_sequence(cfg: SequenceConfig) -> Plan:
         raise RuntimeError(f"seed {cfg.seed}: no collision-free trajectory in {MAX_ATTEMPTS} scenes")
     crng = _rng(cfg.seed, CAMERA_STREAM)
     cams = (draw_camera(crng, cfg.render.effects), draw_camera(crng, cfg.render.effects))
-    preview = dataclasses.replace(cfg.render, height=PREVIEW_HEIGHT, width=2 * PREVIEW_HEIGHT, fov_deg=cfg.render.fov_deg)
+    preview_width = max(int(round(PREVIEW_HEIGHT * cfg.render.width / cfg.render.height)), 1)
+    preview = dataclasses.replace(cfg.render, height=PREVIEW_HEIGHT, width=preview_width)
     rad = np.concatenate([render_view(scene, T, preview).radiance for T in traj.poses[:PREVIEW_FRAMES]])
     return Plan(scene=scene, trajectory=traj, cameras=cams, scale=exposure(rad, cfg.render), attempt=attempt)
 
