@@ -53,15 +53,18 @@ class TestSquaredAngularLoss:
 
 
 def test_overfits_a_fixed_batch():
+    """Two regions (red: facing wall, blue: floor): the loss falls fast on one fixed batch."""
     torch.manual_seed(0)
     model = NormalEstimator(normal_config(MICRO))
-    img = torch.rand(2, 3, 32, 64)
-    ll = lonlat_map(32, 64)[None].expand(2, -1, -1, -1)
-    gt = F.normalize(torch.tensor([0.2, -0.5, -1.0]).view(1, 3, 1, 1).expand(2, 3, 32, 64), dim=1)
-    valid = torch.ones(2, 32, 64, dtype=torch.bool)
+    img = torch.zeros(1, 3, 32, 64)
+    img[:, 0, :, :32], img[:, 2, :, 32:] = 1.0, 1.0
+    ll = lonlat_map(32, 64)[None]
+    gt = torch.zeros(1, 3, 32, 64)
+    gt[:, 2, :, :32], gt[:, 1, :, 32:] = -1.0, -1.0
+    valid = torch.ones(1, 32, 64, dtype=torch.bool)
     opt = torch.optim.AdamW(model.parameters(), lr=3e-3)
     losses = []
-    for _ in range(12):
+    for _ in range(10):
         loss = squared_angular_loss(model(img, ll).normals_ha, gt, valid)
         opt.zero_grad()
         loss.backward()
