@@ -212,11 +212,20 @@ def config_from_settings(settings: dict) -> SequenceConfig:
     return SequenceConfig(render=RenderConfig(**r), trajectory=traj, **s)
 
 
+def _check_output(root: Path, overwrite: bool) -> None:
+    """Fail early (before rendering) on an output that SequenceWriter would refuse."""
+    if root.exists() and not root.is_dir():
+        raise InputError(f"{root}: output exists and is not a folder")
+    if root.is_dir() and any(root.iterdir()) and not overwrite:
+        raise InputError(f"{root}: output folder is not empty (use --overwrite to replace it)")
+
+
 def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, overwrite: bool = False,
                       command: str | None = None) -> SequenceResult:
     """Render the sequence of ``cfg`` into ``root`` → ``SequenceResult``."""
     check_sequence_config(cfg, workers)
     root = Path(root)
+    _check_output(root, overwrite)
     t0 = time.perf_counter()
     render_cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1)) if workers > 1 else cfg
     plan = _cached_plan(render_cfg)

@@ -13,9 +13,12 @@ from omnivo.io.sequence import open_sequence
     (["pairs", "{out}", "--count", "1", "--workers", "0"], "--workers"),
     (["sequence", "{out}", "--frames", "2", "--speed", "3"], "--speed"),
     (["sequence", "{out}", "--frames", "2", "--fps", "0"], "--fps"),
+    (["sequence", "{file}", "--frames", "2"], "not a folder"),
+    (["pairs", "{file}", "--count", "1"], "not a folder"),
 ])
 def test_bad_arguments_one_line_error(tmp_path, capsys, argv, message):
-    argv = [a.replace("{out}", str(tmp_path / "out")) for a in argv]
+    (tmp_path / "file").write_text("x")
+    argv = [a.replace("{out}", str(tmp_path / "out")).replace("{file}", str(tmp_path / "file")) for a in argv]
     assert main(["synth", *argv]) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("omnivo: error:") and message in err and "\n" not in err
