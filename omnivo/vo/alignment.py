@@ -74,10 +74,24 @@ def kabsch(points_src: np.ndarray, points_dst: np.ndarray, weights: np.ndarray |
     return make_pose(R, t)
 
 
+def inv_sym3(C: np.ndarray) -> np.ndarray:
+    """Inverses of symmetric positive definite 3×3 matrices (N, 3, 3) by the adjugate (vectorised)."""
+    a, b, c = C[:, 0, 0], C[:, 0, 1], C[:, 0, 2]
+    d, e, f = C[:, 1, 1], C[:, 1, 2], C[:, 2, 2]
+    A = d * f - e * e
+    B = c * e - b * f
+    G = b * e - c * d
+    D = a * f - c * c
+    E = b * c - a * e
+    F = a * d - b * b
+    det = a * A + b * B + c * G
+    out = np.stack([A, B, G, B, D, E, G, E, F], axis=-1).reshape(-1, 3, 3)
+    return out / det[:, None, None]
+
+
 def residual_information(cov_src: np.ndarray, cov_dst: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Information matrices (N, 3, 3) of residuals ``q − (R p + t)``: ``(Σ_q + R Σ_p Rᵀ)⁻¹``."""
-    C = cov_dst + R @ cov_src @ R.T
-    return np.linalg.inv(C)
+    return inv_sym3(cov_dst + R @ cov_src @ R.T)
 
 
 def _quadratic_form(e: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -127,7 +141,7 @@ def ransac_kabsch(points_src: np.ndarray, points_dst: np.ndarray, information: n
     best_T, best_inl, best_count = np.eye(4), np.zeros(n, bool), -1
     done = 0
     while done < cfg.ransac_iterations:
-        idx = np.stack([rng.choice(n, MIN_POINTS, replace=False) for _ in range(batch)])
+        idx = np.argpartition(rng.random((batch, n)), MIN_POINTS, axis=1)[:, :MIN_POINTS]  # 3 distinct
         p, q = points_src[idx], points_dst[idx]
         area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=-1)
         ok = area > MIN_SAMPLE_AREA

@@ -56,6 +56,8 @@ class MatchingConfig:
     """Lucas-Kanade window (px) refining each match at its keypoint; 0 = use the dense flow as is."""
     refine_levels: int = 0
     """Pyramid levels of the refinement (0 = the face resolution only)."""
+    refine_backward: bool = True
+    """Refine the backward flow of the check too (off: faster, fewer matches pass, more keyframes)."""
     fb_threshold_px: float = 0.75
     """Maximum forward-backward round-trip error (face pixels)."""
     min_keypoints: int = 30
@@ -73,7 +75,7 @@ class LiftingConfig:
     max_relative_depth_sigma: float = 0.2
     """Maximum σ_r / r (sgbm on the rendered sequences: σ_r / r in [0.05, 0.1) → median depth error
     1.8 %, [0.1, 0.2) → 4.4 %, [0.2, 1) → 12 %, above 1 → 36 %)."""
-    min_kept: int = 40
+    min_kept: int = 100
     """When fewer points pass the filter, the ``min_kept`` valid points of lowest σ_r / r are kept
     (far-only views are then tracked with their best depth instead of being lost)."""
     min_depth_m: float = 0.1
@@ -160,8 +162,10 @@ class MapConfig:
     """SDF truncation distance in voxels."""
     max_depth_m: float = 8.0
     """Depth beyond this is not fused."""
-    max_depth_sigma_m: float = 0.1
-    """Depth with a larger σ is not fused (uncertainty filtering of the map)."""
+    max_depth_sigma_m: float = 0.3
+    """Depth with a larger σ_r is not fused (uncertainty filtering of the map; lower = a more accurate,
+    less complete map: on a rendered indoor sequence with sgbm 0.3 m gave 5 cm mean accuracy and 12 %
+    of the visible surface, 1.0 m gave 16 cm and 30 %)."""
     face_size: int = 0
     """Side of the pinhole faces that are fused; 0 = ``2 · ERP width / π`` (twice the ERP's resolution)."""
     max_incidence_deg: float = 75.0

@@ -222,7 +222,9 @@ class CubemapMatcher:
         xy1, ok1 = self._refine(ref.faces, tgt.faces, face, xy, xy1)
         on_face = self._on_face(face, xy1)
         back = xy1 + self._sample_flow(bwd, face, xy1)
-        back, ok2 = self._refine(tgt.faces, ref.faces, face, xy1, back)
+        ok2 = np.ones(len(back), bool)
+        if self.cfg.refine_backward:
+            back, ok2 = self._refine(tgt.faces, ref.faces, face, xy1, back)
         fb_ok = ok1 & ok2 & (np.linalg.norm(back - xy, axis=-1) < self.cfg.fb_threshold_px)
         return xy1, on_face, fb_ok
 

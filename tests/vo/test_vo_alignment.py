@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.poses import exp_so3, invert, log_so3, make_pose, rotation_angle, transform_points
-from omnivo.vo.alignment import align, kabsch, mahalanobis_sq, residual_information, robust_weights
+from omnivo.vo.alignment import (align, inv_sym3, kabsch, mahalanobis_sq, residual_information, robust_weights,
+                                 variance_factor)
 from omnivo.vo.config import AlignmentConfig
 
 from vo_synthetic import matched_points, random_motion
@@ -47,6 +48,22 @@ class TestRobustWeights:
     def test_unknown_loss(self):
         with pytest.raises(ValueError):
             robust_weights(np.ones(2), "tukey2", 1.0)
+
+
+class TestInvSym3:
+    def test_matches_numpy(self):
+        rng = np.random.default_rng(7)
+        A = rng.normal(size=(20, 3, 3))
+        C = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(3)
+        np.testing.assert_allclose(inv_sym3(C), np.linalg.inv(C), rtol=1e-9, atol=1e-12)
+
+
+class TestVarianceFactor:
+    def test_is_one_for_unit_gaussian_residuals(self):
+        rng = np.random.default_rng(8)
+        s = np.linalg.norm(rng.normal(size=(5000, 3)), axis=1)  # Mahalanobis norms of 3-d unit residuals
+        assert variance_factor(s, AlignmentConfig(robust_loss="none")) == pytest.approx(1.0, abs=0.05)
+        assert variance_factor(2 * s, AlignmentConfig(robust_loss="none")) == pytest.approx(4.0, rel=0.05)
 
 
 class TestMahalanobis:
