@@ -329,5 +329,5 @@ def albedo(materials: Sequence[Material], material_ids: np.ndarray, points: np.n
     ends = np.r_[starts[1:], ids_sorted.shape[0]]
     for s, e in zip(starts, ends):
         idx = order[s:e]
-        out[idx] = evaluate(materials[int(ids_sorted[s])], pts[:, idx], footprint[idx])
+        out[idx] = evaluate(materials[int(ids_sorted[s])], np.take(pts, idx, axis=1), np.take(footprint, idx))
     return out

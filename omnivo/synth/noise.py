@@ -79,8 +79,8 @@ def lookup(volume: np.ndarray, points: np.ndarray) -> np.ndarray:
 
     def edge(xo, yo):
         base = xo + yo
-        a = volume[base + z0]
-        return a + (volume[base + z1] - a) * wz
+        a = np.take(volume, base + z0)
+        return a + (np.take(volume, base + z1) - a) * wz
 
     e00, e01, e10, e11 = edge(x0, y0), edge(x0, y1), edge(x1, y0), edge(x1, y1)
     c0 = e00 + (e01 - e00) * wy

@@ -129,12 +129,17 @@ def _rays6(origins: np.ndarray, dirs: np.ndarray) -> np.ndarray:
     return out
 
 
-def _shadow_rays(px, nx, bias, lit, target, directional: bool) -> np.ndarray:
+def _shadow_rays(points: np.ndarray, normals: np.ndarray, bias: np.ndarray, lit: np.ndarray, target: np.ndarray,
+                 directional: bool) -> np.ndarray:
     """Rays (n, 6) from the lit points (offset along the normal) to a light (tfar = 1)."""
+    origin = np.take(points, lit, axis=0)
+    origin += np.take(normals, lit, axis=0) * np.take(bias, lit)[:, None]
     rays = np.empty((lit.size, 6), dtype=np.float32)
-    for k in range(3):
-        rays[:, k] = px[k][lit] + nx[k][lit] * bias[lit]
-        rays[:, 3 + k] = target[k] * DIRECTIONAL_FAR if directional else target[k] - rays[:, k]
+    rays[:, :3] = origin
+    if directional:
+        rays[:, 3:] = target * np.float32(DIRECTIONAL_FAR)
+    else:
+        np.subtract(target, origin, out=rays[:, 3:])
     return rays
 
 
@@ -164,7 +169,7 @@ def _irradiance(scene, points: np.ndarray, normals: np.ndarray, t: np.ndarray,
             weight = cos * ((1 + s2) / (dist2 + s2))
         lit = np.flatnonzero(weight * float(light.color.max()) > floor)
         if cfg.shadows and lit.size:
-            rays = _shadow_rays(px, nx, bias, lit, target, directional)
+            rays = _shadow_rays(points, normals, bias, lit, target, directional)
             occluded = rc.test_occlusions(_tensor(rays), tnear=0.0, tfar=1.0, nthreads=cfg.nthreads).numpy()
             shadow_bits[lit[occluded]] |= np.uint8(1 << bit)
             lit = lit[~occluded]
@@ -193,12 +198,12 @@ def _trace(scene, origins: np.ndarray, dirs: np.ndarray, cfg: RenderConfig) -> _
     out = scene.raycaster().cast_rays(_tensor(_rays6(origins, dirs)), nthreads=cfg.nthreads)
     t = out["t_hit"].numpy()
     idx = np.flatnonzero(np.isfinite(t))
-    n = out["primitive_normals"].numpy()[idx]
-    d = dirs[idx]
+    n = np.take(out["primitive_normals"].numpy(), idx, axis=0)
+    d = np.take(dirs, idx, axis=0)
     cosd = dot3(n, d)
     n[cosd > 0] *= -1
-    tri = out["primitive_ids"].numpy()[idx].astype(np.int64)
-    o = origins if np.ndim(origins) == 1 else origins[idx]
+    tri = np.take(out["primitive_ids"].numpy(), idx).astype(np.int64)
+    o = origins if np.ndim(origins) == 1 else np.take(origins, idx, axis=0)
     return _Hits(t=t, idx=idx, normals=n, points=o + d * t[idx, None], triangles=tri,
                  materials=scene.tri_material[tri], cos=np.abs(cosd))
 
