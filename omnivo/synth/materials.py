@@ -322,6 +322,8 @@ def albedo(materials: Sequence[Material], material_ids: np.ndarray, points: np.n
            footprint: np.ndarray) -> np.ndarray:
     """Albedo (N, 3) float32 of hit points (N, 3) with material indices (N,) and footprints (N,)."""
     out = np.empty((material_ids.shape[0], 3), dtype=np.float32)
+    if out.shape[0] == 0:
+        return out
     pts = np.ascontiguousarray(np.asarray(points, dtype=np.float32).T)
     order = np.argsort(material_ids, kind="stable")
     ids_sorted = material_ids[order]

@@ -46,10 +46,15 @@ LUMA = np.array([0.2126, 0.7152, 0.0722], dtype=np.float32)
 DISPLAY_GAMMA = 2.2
 TONE_KNEE = 0.8
 """Tone curve: linear below the knee, an exponential shoulder above (no hard clipping)."""
+EDGE_CONTRAST = 0.04
+"""Relative luminance step (|a − b| / (a + b)) that makes an edge worth anti-aliasing."""
+CONTRAST_FLOOR = 0.02
+"""Luminance added to the contrast denominator (dark pixels need larger steps)."""
 EDGE_DEPTH_JUMP = 0.1
 EDGE_NORMAL_COS = 0.8
-SUBPIXEL_OFFSETS = ((-0.375, -0.125), (0.125, -0.375), (0.375, 0.125), (-0.125, 0.375))
-"""Rotated-grid sub-pixel sample offsets (du, dv) of anti-aliased pixels."""
+SUBPIXEL_OFFSETS = ((-1 / 3, -1 / 3), (1 / 3, 1 / 3))
+"""Sub-pixel sample offsets (du, dv) added to the centre sample of anti-aliased pixels (three
+distinct positions along each axis)."""
 BLUR_PAD = 8
 """Columns wrapped around before blurring (the ERP's longitude seam has no border)."""
 
@@ -81,7 +86,7 @@ class RenderConfig:
     """Field of view [lon_min, lon_max, lat_min, lat_max] (None = full sphere)."""
     shadows: bool = True
     antialias: bool = True
-    """Supersample edge pixels (material, depth or normal changes) with 4 extra rays."""
+    """Supersample edge pixels (material, shadow, depth or normal changes) with extra rays."""
     visibility: bool = True
     """Compute the top-visibility (non-occlusion) mask with one extra ray per pixel."""
     exposure_percentile: float = 92.0
@@ -263,6 +268,8 @@ def _antialias(scene, rad: np.ndarray, edge_idx: np.ndarray, poses: np.ndarray, 
                pixel_angle: float) -> None:
     """Replace the radiance of edge pixels (flat indices over all cameras) by the mean of the centre
     and SUBPIXEL_OFFSETS samples."""
+    if edge_idx.size == 0:
+        return
     n = cfg.height * cfg.width
     cam, pix = np.divmod(edge_idx, n)
     v, u = np.divmod(pix, cfg.width)
@@ -318,10 +325,25 @@ def render_view(scene, T_world_cam: np.ndarray, cfg: RenderConfig) -> View:
     return render_cameras(scene, T_world_cam[None], cfg)[0]
 
 
+def contrast_pixels(radiance: np.ndarray) -> np.ndarray:
+    """(H, W) bool: pixels whose luminance differs from a 4-neighbour's by more than EDGE_CONTRAST
+    (relative); columns wrap around."""
+    lum = radiance @ LUMA
+    out = np.zeros(lum.shape, dtype=bool)
+    for axis in (0, 1):
+        other = np.roll(lum, 1, axis=axis)
+        diff = np.abs(lum - other) > EDGE_CONTRAST * (lum + other + CONTRAST_FLOOR)
+        if axis == 0:
+            diff[0] = False
+        out |= diff | np.roll(diff, -1, axis=axis)
+    return out
+
+
 def view_edges(view: View) -> np.ndarray:
-    """(H, W) bool: the pixels ``render_view`` anti-aliases (material, shadow, depth or normal edges)."""
+    """(H, W) bool: the pixels ``render_view`` anti-aliases: material, shadow, depth or normal edges
+    that also show a luminance contrast."""
     key = (view.material.astype(np.int64) << MAX_SHADOW_BITS) | view.shadow
-    return edge_pixels(key, view.depth, view.normals)
+    return edge_pixels(key, view.depth, view.normals) & contrast_pixels(view.radiance)
 
 
 def visible_from(scene, center: np.ndarray, view: View, cfg: RenderConfig) -> np.ndarray:
