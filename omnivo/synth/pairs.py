@@ -21,7 +21,7 @@ from ..errors import InputError
 from ..io.pairs import pair_name, prepare_pairs_folder, write_pair, write_pairs_index
 from .render import RenderConfig, render_rig
 from .rig import RigConfig, sample_rig
-from .scenes import LAYOUTS, make_scene
+from .scenes import LAYOUTS, make_scene, seeded_rng
 from .workers import run_ordered
 
 SCENE_STREAM = 1
@@ -78,19 +78,15 @@ def check_size(width: int, height: int, fov_deg=None) -> None:
         raise InputError(f"--size {width}x{height}: a full-sphere ERP must be twice as wide as high")
 
 
-def _rng(*key: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
-
-
 def render_scene_pairs(cfg: PairsConfig, scene_index: int) -> list[tuple[int, object]]:
     """Render the pairs of one scene → [(pair index, PairSample)] (tries new scenes if rigs fail)."""
     first = scene_index * cfg.pairs_per_scene
     indices = range(first, min(first + cfg.pairs_per_scene, cfg.count))
     for attempt in range(MAX_SCENE_ATTEMPTS):
-        scene = make_scene(cfg.layout, _rng(cfg.seed, SCENE_STREAM, scene_index, attempt))
+        scene = make_scene(cfg.layout, seeded_rng(cfg.seed, SCENE_STREAM, scene_index, attempt))
         out = []
         for i in indices:
-            rng = _rng(cfg.seed, PAIR_STREAM, i, attempt)
+            rng = seeded_rng(cfg.seed, PAIR_STREAM, i, attempt)
             rig = sample_rig(scene, rng, cfg.rig)
             if rig is None:
                 break

@@ -126,6 +126,11 @@ def warm_white(rng: np.random.Generator, intensity: float) -> np.ndarray:
     return (tint * intensity).astype(np.float32)
 
 
+def seeded_rng(*key: int) -> np.random.Generator:
+    """A Generator seeded from a tuple of integers (seed, stream, index, …): independent streams."""
+    return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
+
+
 def resolve_layout(layout: str, rng: np.random.Generator) -> str:
     """``realistic`` / ``mixed`` → a concrete kind: ``indoor``, ``outdoor`` or ``chaotic``."""
     if layout not in LAYOUTS:

@@ -28,10 +28,11 @@ from ..io.calib import Calib
 from ..io.images import read_rgb
 from ..io.sequence import SequenceWriter
 from .pairs import check_size
-from .render import (Camera, RenderConfig, camera_image, draw_camera, exposure, pair_ground_truth, render_view,
+from .materials import SRGB_GAMMA, albedo
+from .render import (Camera, CameraEffects, RenderConfig, camera_image, draw_camera, exposure, pair_ground_truth, render_view,
                      render_views)
 from .rig import Rig
-from .scenes import LAYOUTS, Scene, make_scene
+from .scenes import LAYOUTS, Scene, make_scene, seeded_rng
 from .trajectory import Trajectory, TrajectoryConfig, plan_trajectory
 from .workers import run_ordered
 
@@ -97,10 +98,6 @@ def check_sequence_config(cfg: SequenceConfig, workers: int = 1) -> None:
     check_size(cfg.render.width, cfg.render.height, cfg.render.fov_deg)
 
 
-def _rng(*key: int) -> np.random.Generator:
-    return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
-
-
 @dataclass
 class Plan:
     """A sequence's scene, trajectory, cameras and locked exposure."""
@@ -116,14 +113,14 @@ class Plan:
 def plan_sequence(cfg: SequenceConfig) -> Plan:
     """Scene + trajectory (+ cameras and exposure) for ``cfg``; deterministic."""
     for attempt in range(MAX_ATTEMPTS):
-        scene = make_scene(cfg.layout, _rng(cfg.seed, SCENE_STREAM, attempt))
-        traj = plan_trajectory(scene, _rng(cfg.seed, TRAJECTORY_STREAM, attempt), cfg.frames, cfg.baseline,
+        scene = make_scene(cfg.layout, seeded_rng(cfg.seed, SCENE_STREAM, attempt))
+        traj = plan_trajectory(scene, seeded_rng(cfg.seed, TRAJECTORY_STREAM, attempt), cfg.frames, cfg.baseline,
                                cfg.trajectory)
         if traj is not None:
             break
     else:
         raise RuntimeError(f"seed {cfg.seed}: no collision-free trajectory in {MAX_ATTEMPTS} scenes")
-    crng = _rng(cfg.seed, CAMERA_STREAM)
+    crng = seeded_rng(cfg.seed, CAMERA_STREAM)
     cams = (draw_camera(crng, cfg.render.effects), draw_camera(crng, cfg.render.effects))
     preview_width = max(int(round(PREVIEW_HEIGHT * cfg.render.width / cfg.render.height)), 1)
     preview = dataclasses.replace(cfg.render, height=PREVIEW_HEIGHT, width=preview_width)
@@ -135,7 +132,7 @@ def render_frame(cfg: SequenceConfig, plan: Plan, i: int) -> dict:
     """Frame i: top/bottom uint8 RGB and the bottom camera's ground truth (see ``pair_ground_truth``)."""
     rig = Rig(plan.trajectory.poses[i], cfg.baseline)
     bottom, top = render_views(plan.scene, rig, cfg.render)
-    rng = _rng(cfg.seed, FRAME_STREAM, i)
+    rng = seeded_rng(cfg.seed, FRAME_STREAM, i)
     out = {"bottom": camera_image(bottom.radiance, plan.scale, plan.cameras[0], rng),
            "top": camera_image(top.radiance, plan.scale, plan.cameras[1], rng)}
     if cfg.depth or cfg.extras:
@@ -164,8 +161,6 @@ def _render_chunk(task: _Task) -> list[dict]:
 def write_scene_mesh(path: Path, scene: Scene) -> None:
     """Binary PLY of the scene mesh with per-vertex albedo colours (display space)."""
     import open3d as o3d
-
-    from .materials import SRGB_GAMMA, albedo
 
     v, t = scene.mesh.vertices, scene.mesh.triangles
     vert_mat = np.zeros(v.shape[0], dtype=np.int32)
@@ -201,8 +196,6 @@ def settings_dict(cfg: SequenceConfig) -> dict:
 
 def config_from_settings(settings: dict) -> SequenceConfig:
     """Inverse of ``settings_dict`` (meta.json's ``settings``)."""
-    from .render import CameraEffects
-
     s = dict(settings)
     r = dict(s.pop("render"))
     r["effects"] = CameraEffects(**{k: tuple(v) if isinstance(v, list) else v for k, v in r["effects"].items()})
