@@ -129,6 +129,17 @@ class KeyframeConfig:
 
 
 @dataclass
+class TrackingConfig:
+    """Gate of the alignments against the predicted motion (repetitive texture across a long baseline
+    can align a whole texture period off with many inliers)."""
+
+    gate_translation_m: float = 0.1
+    """An alignment whose translation differs more than this from the prediction is rejected …"""
+    gate_rotation_deg: float = 3.0
+    """… or whose rotation does (both grow with the number of frames since the last tracked one)."""
+
+
+@dataclass
 class PoseGraphConfig:
     """GTSAM pose graph optimised incrementally with ISAM2."""
 
@@ -186,6 +197,7 @@ class OdometryConfig:
     lifting: LiftingConfig = field(default_factory=LiftingConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
     pose_graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
     map: MapConfig = field(default_factory=MapConfig)
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from omnivo.geometry.poses import invert
+from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.stereo import StereoResult
 from .alignment import AlignmentResult, align
 from .config import OdometryConfig
@@ -155,6 +155,7 @@ class Odometry:
         self._prev_index: int | None = None     # last frame (any)
         self._T_world_prev = np.eye(4)
         self._velocity = np.eye(4)               # T_prev_cur of the last tracked step
+        self._since_tracked = 1                  # frames since the last tracked one (gate scale)
         self._totals: dict[str, float] = {}
 
     # -- per-frame stages ---------------------------------------------------------------------------
@@ -232,30 +233,37 @@ class Odometry:
         self._prev, self._prev_index, self._T_world_prev = cur, frame.index, np.eye(4)
         return self._result(frame, STATUS_INIT, True, cur, cur, top, bottom, None, np.eye(4), "first frame")
 
+    def _gated_align(self, ref: TrackedView, cur: TrackedView, T_world_cur_pred: np.ndarray, gate_scale: float,
+                     timer: _Timer) -> Edge:
+        """Align ``cur`` to ``ref``; an alignment farther from the predicted motion than the gate
+        (``tracking``, × ``gate_scale``) is rejected: repetitive texture across a long baseline can
+        give a consistent but wrong solution (a whole texture period off) with many inliers."""
+        T_ref_pred = invert(self._pose_of(ref.index)) @ T_world_cur_pred
+        e = self._align(ref, cur, T_ref_pred, timer)
+        if e.alignment.success:
+            D = invert(T_ref_pred) @ e.alignment.T_dst_src
+            dt, dr = float(np.linalg.norm(D[:3, 3])), float(np.degrees(rotation_angle(D[:3, :3])))
+            gate = self.cfg.tracking
+            if dt > gate.gate_translation_m * gate_scale or dr > gate.gate_rotation_deg * gate_scale:
+                e.alignment.success = False
+                e.alignment.reason = f"{dt:.2f} m / {dr:.1f} deg away from the predicted motion"
+        return e
+
     def _track(self, frame, cur: TrackedView, top, bottom, timer: _Timer) -> FrameResult:
         kf = self.keyframes.current
-        T_pred = self._T_world_prev @ self._velocity
+        T_cv = self._T_world_prev @ self._velocity   # constant-velocity prediction
         kf_edge, edges, reason = None, [], ""
         if not self._textured(cur):
             reason = (f"texture-less or no depth: {cur.view.num_keypoints} keypoints, "
                       f"{cur.usable_points} with depth")
         else:
-            T_world_kf = self._pose_of(kf.index)
-            kf_edge = self._align(kf, cur, invert(T_world_kf) @ T_pred, timer)
-            if kf_edge.alignment.success:
-                edges.append(kf_edge)
-            prev = self._prev
-            if self.cfg.keyframes.consecutive_edge and prev is not None and prev.index != kf.index:
-                e = self._align(prev, cur, invert(self._pose_of(prev.index)) @ T_pred, timer)
-                if e.alignment.success:
-                    edges.append(e)
+            edges, kf_edge = self._align_to_references(kf, cur, T_cv, timer)
             if not edges:
                 reason = f"alignment failed: {kf_edge.alignment.reason}"
         with timer("graph"):
             if edges:
                 status = STATUS_TRACKED
-                first = edges[0]
-                T_init = self._pose_of(first.ref_index) @ first.alignment.T_dst_src
+                T_init = self._pose_of(edges[0].ref_index) @ edges[0].alignment.T_dst_src
                 self.graph.add_pose(frame.index, T_init)
                 for e in edges:
                     self.graph.add_edge(e.ref_index, frame.index, e.alignment.T_dst_src, e.alignment.covariance)
@@ -265,7 +273,7 @@ class Odometry:
                     kf_reason = "keyframe lost"
             else:
                 status = STATUS_LOST
-                self.graph.add_pose(frame.index, T_pred)
+                self.graph.add_pose(frame.index, T_cv)
                 self.graph.add_edge(self._prev_index, frame.index, self._velocity,
                                     self.graph.fallback_covariance(), robust=False)
                 kf_reason = "resume after loss" if self._textured(cur) else ""
@@ -278,15 +286,37 @@ class Odometry:
             T_world_cur = self._pose_of(frame.index)
         if status == STATUS_TRACKED:
             self._velocity = invert(self._T_world_prev) @ T_world_cur
+            self._since_tracked = 1
+        else:
+            self._since_tracked += 1
         if self._textured(cur):
             self._prev = cur
         self._prev_index, self._T_world_prev = frame.index, T_world_cur
         return self._result(frame, status, bool(kf_reason), cur, kf, top, bottom, kf_edge, T_world_cur, reason)
 
+    def _align_to_references(self, kf: TrackedView, cur: TrackedView, T_cv: np.ndarray, timer: _Timer):
+        """Edges of ``cur`` (keyframe edge first) and the keyframe edge (successful or not).
+
+        The previous frame is aligned first (small motion, gated by the constant-velocity
+        prediction); its result predicts the motion for the keyframe alignment (a tight gate).
+        """
+        edges = []
+        T_pred, gate = T_cv, float(self._since_tracked)
+        prev = self._prev
+        if self.cfg.keyframes.consecutive_edge and prev is not None and prev.index != kf.index:
+            e = self._gated_align(prev, cur, T_cv, gate, timer)
+            if e.alignment.success:
+                edges.append(e)
+                T_pred, gate = self._pose_of(prev.index) @ e.alignment.T_dst_src, 1.0
+        kf_edge = self._gated_align(kf, cur, T_pred, gate, timer)
+        if kf_edge.alignment.success:
+            edges.insert(0, kf_edge)
+        return edges, kf_edge
+
     def _extra_edges(self, cur: TrackedView, T_world_cur_init: np.ndarray, timer: _Timer) -> None:
         """Align a new keyframe to the keyframes before the current one; add the edges that succeed."""
         for old in self.keyframes.previous():
-            e = self._align(old, cur, invert(self._pose_of(old.index)) @ T_world_cur_init, timer)
+            e = self._gated_align(old, cur, T_world_cur_init, 1.0, timer)
             if e.alignment.success:
                 self.graph.add_edge(old.index, cur.index, e.alignment.T_dst_src, e.alignment.covariance)
 

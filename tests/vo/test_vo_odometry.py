@@ -100,3 +100,16 @@ class TestTrackingFailure:
         rte, _ = rpe(run.poses, gt, good)
         assert rte < 0.003
         assert position_error(run.poses, gt) < 0.05
+
+
+class TestPredictionGate:
+    def test_alignments_far_from_the_prediction_are_rejected(self, sequence):
+        gt, frames = sequence
+        cfg = OdometryConfig()
+        cfg.tracking.gate_translation_m = 1e-4  # the true motion (3 cm/frame) is far outside
+        results, run = track(frames[:6], cfg)
+        # frame 1: the constant-velocity prediction (standing still) is 3 cm off → rejected, lost
+        assert results[1].status == STATUS_LOST and "predicted motion" in results[1].reason
+        wide = OdometryConfig()
+        wide.tracking.gate_translation_m = 0.1
+        assert all(r.status != STATUS_LOST for r in track(frames[:6], wide)[0])
