@@ -42,7 +42,7 @@ class TestTsdfMap:
         room = BoxRoom(half_size=(4.0, 1.5, 5.0))
         poses = smooth_trajectory(20, speed=0.1)[::5]
         frames = render_frames(room, poses, H, W)
-        m = TsdfMap(MapConfig(voxel_size=0.04), H, W, B)
+        m = TsdfMap(MapConfig(voxel_size=0.04, max_depth_sigma_m=0.1), H, W, B)  # near, well-measured walls
         for f in frames:
             m.add(f.index, f.bottom, gt_stereo(f.depth_gt))
         assert len(m) == len(frames)
@@ -60,7 +60,7 @@ class TestTsdfMap:
         m = TsdfMap(MapConfig(), H, W, B)
         m.add(0, f.bottom, gt_stereo(f.depth_gt))
         shifted = f.pose_gt.copy()
-        shifted[:3, 3] += [0.0, 0.2, 0.0]
+        shifted[:3, 3] += [0.2, 0.2, 0.2]  # off every wall
         _, cloud = m.build({0: shifted})
         assert np.median(box_distance(room, np.asarray(cloud.points))) > 0.1
 
