@@ -7,8 +7,9 @@ For every folder and backend: the pairs are loaded into memory, one warm-up call
 pair is matched ``--repeat`` times with its own calibration (``pairs`` mode: a new baseline per pair, as
 in eval-stereo) and once more with the first pair's calibration for all (``stream`` mode: one rig, as
 in a sequence, so every lookup table is cached). OpenCV runs on ``--threads`` threads. Prints median /
-mean / p90 ms and the load average (the machine may be shared: compare figures of one run only) and
-writes them to the JSON file.
+mean / p90 wall-clock ms, the median process CPU ms (all threads; on an idle machine the wall time lies
+between CPU / threads and CPU, whatever else runs) and the load average (the machine may be shared:
+compare figures of one run only), and writes them to the JSON file.
 """
 
 from __future__ import annotations
@@ -34,10 +35,10 @@ DEFAULT_MAX_PAIRS = 30
 P90 = 90
 
 
-def _stats(ms: list[float]) -> dict[str, float]:
+def _stats(ms: list[float], cpu_ms: list[float]) -> dict[str, float]:
     a = np.asarray(ms)
     return {"median_ms": float(np.median(a)), "mean_ms": float(a.mean()), "p90_ms": float(np.percentile(a, P90)),
-            "calls": int(a.size)}
+            "median_cpu_ms": float(np.median(cpu_ms)), "calls": int(a.size)}
 
 
 def bench_folder(path: str, backend: str, max_pairs: int, repeat: int) -> dict:
@@ -49,14 +50,15 @@ def bench_folder(path: str, backend: str, max_pairs: int, repeat: int) -> dict:
     matcher(first.top, first.bottom, first.calib)
     modes = {}
     for mode in ("pairs", "stream"):
-        ms = []
+        ms, cpu = [], []
         for _ in range(repeat):
             for p in pairs:
                 calib = p.calib if mode == "pairs" else first.calib
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 matcher(p.top, p.bottom, calib)
                 ms.append(1000.0 * (time.perf_counter() - t0))
-        modes[mode] = _stats(ms)
+                cpu.append(1000.0 * (time.process_time() - c0))
+        modes[mode] = _stats(ms, cpu)
     h, w = first.bottom.shape[:2]
     return {"folder": path, "backend": backend, "size": f"{w}x{h}", "pairs": len(pairs), **modes}
 
@@ -80,8 +82,9 @@ def main(argv=None) -> int:
             r = bench_folder(path, backend, args.max_pairs, args.repeat)
             rows.append(r)
             print(f"{r['backend']:8s} {r['size']:>9s}  pairs: median {r['pairs']['median_ms']:6.1f} ms "
-                  f"(mean {r['pairs']['mean_ms']:.1f}, p90 {r['pairs']['p90_ms']:.1f})   "
-                  f"stream: median {r['stream']['median_ms']:6.1f} ms  [{r['pairs']['calls']} calls]", flush=True)
+                  f"(mean {r['pairs']['mean_ms']:.1f}, p90 {r['pairs']['p90_ms']:.1f}, CPU {r['pairs']['median_cpu_ms']:.1f})"
+                  f"   stream: median {r['stream']['median_ms']:6.1f} ms (CPU {r['stream']['median_cpu_ms']:.1f})"
+                  f"  [{r['pairs']['calls']} calls]", flush=True)
     load_after = os.getloadavg()
     out = {"results": rows, "threads": args.threads, "cpu_count": os.cpu_count(),
            "loadavg_before": load_before, "loadavg_after": load_after,

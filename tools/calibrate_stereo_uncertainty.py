@@ -1,6 +1,6 @@
 """Fit the ``sgbm`` uncertainty model (``omnivo.stereo.matching``) on pairs with ground truth.
 
-    python tools/calibrate_stereo_uncertainty.py PAIRS_DIR [--max-pairs N] [--set KEY=VALUE ...]
+    python tools/calibrate_stereo_uncertainty.py PAIRS_DIR [PAIRS_DIR ...] [--max-pairs N] [--set KEY=VALUE ...]
 
 Runs ``sgbm`` (its other settings from ``--set`` or the defaults) on the pairs, samples
 ``--samples`` pixels with GT and an estimate per pair, and fits σ = exp(bias + w · features) by least
@@ -34,16 +34,20 @@ DEFAULT_SAMPLES = 4000
 """Pixels sampled per pair for the fit."""
 
 
-def collect(pairs_dir: str, max_pairs: int | None, config: dict, samples: int, seed: int = 0):
-    """Features (N, F), |errors| (N,), pair index (N,) and the per-pair evaluation inputs."""
+def _all_pairs(pairs_dirs: list[str], max_pairs: int | None):
+    for path in pairs_dirs:
+        folder = open_pairs(path)
+        yield from iter_eval_pairs(folder, len(folder) if max_pairs is None else min(max_pairs, len(folder)))
+
+
+def collect(pairs_dirs: list[str], max_pairs: int | None, config: dict, samples: int, seed: int = 0):
+    """Features (N, F), |errors| (N,), pair index (N,) and the per-pair (errors, features) of all pairs."""
     from tqdm import tqdm
 
-    folder = open_pairs(pairs_dir)
-    count = len(folder) if max_pairs is None else min(max_pairs, len(folder))
     matcher = load("sgbm", **config)
     rng = np.random.default_rng(seed)
     feats, errs, group, pairs = [], [], [], []
-    for i, pair in enumerate(tqdm(iter_eval_pairs(folder, count), total=count, desc="calibrate")):
+    for i, pair in enumerate(tqdm(_all_pairs(pairs_dirs, max_pairs), desc="calibrate")):
         rig = check_pair(pair.top, pair.bottom, pair.calib)
         result, maps = matcher.match_with_features(pair.top, pair.bottom, rig, matcher.tables(rig))
         f = np.stack(maps, axis=-1)
@@ -80,8 +84,8 @@ def sparsification(pairs, w, b) -> dict[str, float]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("pairs", metavar="PAIRS_DIR")
-    ap.add_argument("--max-pairs", type=int)
+    ap.add_argument("pairs", nargs="+", metavar="PAIRS_DIR")
+    ap.add_argument("--max-pairs", type=int, help="at most this many pairs per folder")
     ap.add_argument("--samples", type=int, default=DEFAULT_SAMPLES)
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     args = ap.parse_args(argv)

@@ -96,11 +96,12 @@ class MatchingConfig:
     """Median filter on the refined disparity (3 or 5; 0/1 = off)."""
     uncertainty_floor: float = 0.02
     """Smallest uncertainty reported (px)."""
-    uncertainty_weights: tuple[float, ...] = (0.6086, -0.1083, 0.6152, -0.7555, 0.2106, -0.0854, 0.0207, 0.0427,
-                                              0.1284, 1.2347)
-    """Weights of the log-linear uncertainty model, one per :data:`EVIDENCE_FEATURES` entry (fitted by
-    ``tools/calibrate_stereo_uncertainty.py`` on 60 tuning pairs: ``omnivo synth pairs --count 60 --seed 1000``)."""
-    uncertainty_bias: float = -0.8204
+    uncertainty_weights: tuple[float, ...] = (0.4743, -0.0907, 0.8185, -1.0190, 0.2027, -0.1016, 0.0811, 0.0494,
+                                              0.1558, 1.3539)
+    """Weights of the log-linear uncertainty model, one per :data:`EVIDENCE_FEATURES` entry, fitted by
+    ``tools/calibrate_stereo_uncertainty.py`` on 180 tuning pairs (``omnivo synth pairs --count 60
+    --seed 1000`` and ``--count 120 --seed 2000``)."""
+    uncertainty_bias: float = -0.8403
     """Bias of the log-linear uncertainty model (log px; same fit, median |error| / σ = 0.6745)."""
 
     def __post_init__(self):
@@ -158,20 +159,26 @@ def fill_holes_along_columns(disparity: np.ndarray, valid: np.ndarray, rows: np.
     r = np.arange(h, dtype=np.int32)[:, None]
     above = np.maximum.accumulate(np.where(ok, r, -1), axis=0)
     below = np.minimum.accumulate(np.where(ok, r, h)[::-1], axis=0)[::-1]
-    cols = np.arange(w, dtype=np.int32)[None, :]
-    has_a, has_b = above >= 0, below < h
-    d_a = disparity[np.maximum(above, 0), cols]
-    d_b = disparity[np.minimum(below, h - 1), cols]
+    holes = np.flatnonzero(~ok & rows[:, None] & ((above >= 0) | (below < h)))  # fillable pixels only
+    a, b = above.ravel()[holes], below.ravel()[holes]
+    col, row = holes % w, holes // w
+    flat = disparity.ravel()
+    has_a, has_b = a >= 0, b < h
+    d_a = flat[np.maximum(a, 0) * w + col]
+    d_b = flat[np.minimum(b, h - 1) * w + col]
     both = has_a & has_b
     jump = np.abs(d_a - d_b)
-    length = (below - above).astype(np.float32)
+    length = (b - a).astype(np.float32)
     occluded = jump > OCCLUSION_JUMP_PX + OCCLUSION_SLOPE * length
-    t = (r - above) / np.maximum(length, 1.0)
+    t = (row - a) / np.maximum(length, 1.0)
     inside = np.where(occluded, np.minimum(d_a, d_b), d_a + t * (d_b - d_a))
-    fill = np.where(both, inside, np.where(has_a, d_a, d_b))
-    to_fill = ~ok & rows[:, None] & (has_a | has_b)
-    spread = np.where(to_fill & both, jump, 0.0)
-    return np.where(to_fill, fill, disparity).astype(np.float32), to_fill, spread.astype(np.float32)
+    out = disparity.astype(np.float32, copy=True)
+    out.ravel()[holes] = np.where(both, inside, np.where(has_a, d_a, d_b))
+    filled = np.zeros(h * w, bool)
+    filled[holes] = True
+    spread = np.zeros(h * w, np.float32)
+    spread[holes] = np.where(both, jump, 0.0)
+    return out, filled.reshape(h, w), spread.reshape(h, w)
 
 
 def box(img: np.ndarray, size: int) -> np.ndarray:

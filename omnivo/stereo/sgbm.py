@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -41,6 +42,9 @@ RANGE_TOLERANCE_PX = 1.0
 
 COARSE_BLOCK_SIZE = 3
 """SGBM block at the coarser scales (their pixels are already 2^scale wide)."""
+
+COARSE_MODE = "hh"
+"""SGBM variant at the coarser scales: full 8-path aggregation (cheap there; better on low texture)."""
 
 FUSION_SCALE = 1
 """Pyramid scale of the second estimate used on low-texture pixels (half resolution)."""
@@ -85,15 +89,22 @@ class SgbmConfig(MatchingConfig):
         require("sgbm", self.fusion_texture >= 0, "fusion_texture", "must be ≥ 0")
 
 
+@lru_cache(maxsize=16)
+def _theta_rows(height: int, fov_deg) -> np.ndarray:
+    theta = polar_angle_rows(height, fov_deg)
+    theta.setflags(write=False)
+    return theta
+
+
 def max_disparity_rows(rig: RigGeometry, min_depth: float) -> np.ndarray:
     """Largest disparity (px) of each ERP row for points at ``min_depth`` or farther: (H,)."""
-    theta = polar_angle_rows(rig.height, rig.fov_deg)
+    theta = _theta_rows(rig.height, rig.fov_deg)
     return depth_to_disparity(min_depth, theta, rig.baseline) * (rig.height / lat_range(rig.fov_deg))
 
 
 def polar_valid_rows(rig: RigGeometry, margin_deg: float) -> np.ndarray:
     """Rows farther than ``margin_deg`` from both poles: (H,) bool."""
-    theta = polar_angle_rows(rig.height, rig.fov_deg)
+    theta = _theta_rows(rig.height, rig.fov_deg)
     m = math.radians(margin_deg)
     return (theta > m) & (theta < math.pi - m)
 
@@ -230,7 +241,7 @@ class SgbmMatcher(StereoMatcher):
 
     def __init__(self, config=None):
         super().__init__(config)
-        self._coarse_config = replace(self.config, block_size=COARSE_BLOCK_SIZE)
+        self._coarse_config = replace(self.config, block_size=COARSE_BLOCK_SIZE, mode=COARSE_MODE)
         self._levels: dict[tuple, dict] = {}  # (H, W, fov) → SGBM levels shared across baselines
 
     def build_tables(self, rig: RigGeometry) -> SgbmTables:

@@ -108,11 +108,18 @@ class TestStereoResult:
         assert (r.disparity[~r.valid] == 0).all() and np.isinf(r.uncertainty[~r.valid]).all()
 
 
+def _image_backend(name: str) -> None:
+    """Skip oracle backends that work on whole frames (``from_frame``, e.g. the odometry's ``gt``)."""
+    if hasattr(stereo.backend_class(name), "from_frame"):
+        pytest.skip(f"'{name}' is a frame oracle, not an image matcher (tested with its owner)")
+
+
 @pytest.mark.parametrize("name", stereo.available())
 class TestContract:
     """Shapes, dtypes, units and invalid marking of every registered backend."""
 
     def test_result_contract(self, name, room_pair):
+        _image_backend(name)
         from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 
         top, bottom, _, gt, calib = room_pair
@@ -133,6 +140,7 @@ class TestContract:
         assert np.median(np.abs(r.disparity - gt)[r.valid]) < 0.5
 
     def test_tables_cached_per_geometry(self, name, room_pair):
+        _image_backend(name)
         top, bottom, _, _, calib = room_pair
         m = stereo.load(name)
         m(top, bottom, calib)
