@@ -28,6 +28,10 @@ from .lifting import lift
 from .matching import CubemapMatcher, Matches
 from .pose_graph import PoseGraph
 
+CV_GATE_FACTOR = 3.0
+"""The constant-velocity prediction gets a gate this many times wider than a prediction from an
+alignment (acceleration between frames)."""
+
 STATUS_INIT = "init"
 STATUS_TRACKED = "tracked"
 STATUS_LOST = "lost"
@@ -156,13 +160,15 @@ class Odometry:
         self._T_world_prev = np.eye(4)
         self._velocity = np.eye(4)               # T_prev_cur of the last tracked step
         self._since_tracked = 1                  # frames since the last tracked one (gate scale)
+        self._velocity_known = False
         self._totals: dict[str, float] = {}
 
     # -- per-frame stages ---------------------------------------------------------------------------
 
-    def _prepare(self, frame, timer: _Timer) -> tuple[TrackedView, np.ndarray, np.ndarray]:
-        with timer("stereo"):
-            stereo = stereo_for_frame(self.stereo, frame, self.calib)
+    def _prepare(self, frame, stereo: StereoResult | None, timer: _Timer) -> tuple[TrackedView, np.ndarray, np.ndarray]:
+        if stereo is None:
+            with timer("stereo"):
+                stereo = self.stereo_of(frame)
         top, bottom = frame.top, frame.bottom
         if self.matcher is None:
             h, w = bottom.shape[:2]
@@ -172,6 +178,11 @@ class Odometry:
         with timer("lift"):
             lifted = self._lift(view.kp_rays, stereo)
         return TrackedView(frame.index, view, stereo, lifted), top, bottom
+
+    def stereo_of(self, frame) -> StereoResult:
+        """The stereo result of a frame with this tracker's backend (to compute it ahead, e.g. in a
+        worker thread, and pass it to :meth:`track`)."""
+        return stereo_for_frame(self.stereo, frame, self.calib)
 
     def _lift(self, rays, stereo: StereoResult):
         return lift(rays, stereo.depth, stereo.uncertainty, self.calib.baseline, self.cfg.lifting, self.calib.fov_deg)
@@ -198,16 +209,19 @@ class Odometry:
 
     # -- public API ---------------------------------------------------------------------------------
 
-    def track(self, frame) -> FrameResult:
-        """Track one frame (frames must come in order); returns its :class:`FrameResult`."""
+    def track(self, frame, stereo: StereoResult | None = None) -> FrameResult:
+        """Track one frame (frames must come in order); returns its :class:`FrameResult`.
+
+        stereo: the frame's :meth:`stereo_of`, when computed ahead (then not part of the timings).
+        """
         timer = _Timer()
         t_start = time.perf_counter()
-        cur, top, bottom = self._prepare(frame, timer)
+        cur, top, bottom = self._prepare(frame, stereo, timer)
         if self._prev_index is None:
             result = self._start(frame, cur, top, bottom)
         else:
             result = self._track(frame, cur, top, bottom, timer)
-        timer.times["total"] = time.perf_counter() - t_start
+        timer.times["track"] = time.perf_counter() - t_start
         result.timings = timer.times
         for k, v in timer.times.items():
             self._totals[k] = self._totals.get(k, 0.0) + v
@@ -286,7 +300,7 @@ class Odometry:
             T_world_cur = self._pose_of(frame.index)
         if status == STATUS_TRACKED:
             self._velocity = invert(self._T_world_prev) @ T_world_cur
-            self._since_tracked = 1
+            self._since_tracked, self._velocity_known = 1, True
         else:
             self._since_tracked += 1
         if self._textured(cur):
@@ -297,11 +311,13 @@ class Odometry:
     def _align_to_references(self, kf: TrackedView, cur: TrackedView, T_cv: np.ndarray, timer: _Timer):
         """Edges of ``cur`` (keyframe edge first) and the keyframe edge (successful or not).
 
-        The previous frame is aligned first (small motion, gated by the constant-velocity
-        prediction); its result predicts the motion for the keyframe alignment (a tight gate).
+        The previous frame is aligned first (small motion, loosely gated by the constant-velocity
+        prediction); its result predicts the motion for the keyframe alignment (the tight gate).
         """
         edges = []
-        T_pred, gate = T_cv, float(self._since_tracked)
+        # the constant-velocity prediction: unknown before the first tracked step, staler after losses
+        gate = CV_GATE_FACTOR * self._since_tracked if self._velocity_known else np.inf
+        T_pred = T_cv
         prev = self._prev
         if self.cfg.keyframes.consecutive_edge and prev is not None and prev.index != kf.index:
             e = self._gated_align(prev, cur, T_cv, gate, timer)

@@ -77,12 +77,11 @@ def _versions() -> dict:
     return out
 
 
-def _frame_line(result: FrameResult, read_s: float) -> str:
+def _frame_line(result: FrameResult) -> str:
     from omnivo.geometry.poses import pose_to_quat
 
     t, q = pose_to_quat(result.T_world_cam)
     d = result.to_json()
-    d["timings_ms"]["read"] = round(1e3 * read_s, 3)
     d["pose_tum"] = [round(float(x), 7) for x in (*t, *q)]
     return json.dumps(d)
 
@@ -114,12 +113,14 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
                  config: OdometryConfig | None = None, config_path: str | Path | None = None,
                  max_frames: int | None = None, build_map: bool | None = None, progress: bool = True,
                  on_frame: Callable[[FrameResult], None] | None = None,
-                 on_finish: Callable[[RunResult, dict], None] | None = None, evaluate: bool = True) -> RunSummary:
+                 on_finish: Callable[[RunResult, dict], None] | None = None, evaluate: bool = True,
+                 prefetch: bool = True) -> RunSummary:
     """Track a sequence and write the outputs (see the module docstring).
 
     stereo overrides ``config.stereo``; build_map overrides ``config.map.enabled``;
     on_frame is called with every :class:`FrameResult` (a live viewer), on_finish with the
-    :class:`RunResult` and the written files (name → path); evaluate=False skips the metrics.
+    :class:`RunResult` and the written files (name → path); evaluate=False skips the metrics;
+    prefetch reads the next frame and computes its stereo in a worker thread while tracking.
     """
     import omnivo.stereo
     from omnivo.io.sequence import open_sequence
@@ -139,17 +140,19 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
     mapper = None
     state = {"interrupted": False, "error": None}
     mappers: list = []
+    stage_totals: dict[str, float] = {}
     failure: BaseException | None = None
     t0 = time.perf_counter()
     with open(out / FRAMES_FILE, "w", buffering=1) as log:
         try:
-            _track_all(seq, n, vo, cfg, log, progress, on_frame, mappers)
+            _track_all(seq, n, vo, cfg, log, progress, on_frame, mappers, prefetch, stage_totals)
         except KeyboardInterrupt as exc:
             state["interrupted"], failure = True, exc
         except Exception as exc:  # noqa: BLE001 - outputs so far are written, then it is re-raised
             state["error"], failure = f"{type(exc).__name__}: {exc}", exc
     t_track = time.perf_counter() - t0
     run = vo.finish()
+    run.timings.update(stage_totals)
     mapper = mappers[0] if mappers and failure is None else None
     summary = _write_outputs(seq, cfg, out, run, mapper, t0, t_track, state, evaluate)
     if on_finish is not None:
@@ -162,26 +165,48 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
     return summary
 
 
-def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bool, on_frame, mappers: list):
-    """Track frames 0 … n−1; the map (created at the first keyframe) is appended to ``mappers``."""
+def _load(vo: Odometry, frame) -> tuple:
+    """Read a frame's images and compute its stereo → (frame, stereo, read_s, stereo_s)."""
+    t = time.perf_counter()
+    frame.top, frame.bottom  # read (and check) both images
+    t_read = time.perf_counter()
+    stereo = vo.stereo_of(frame)
+    return frame, stereo, t_read - t, time.perf_counter() - t_read
+
+
+def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bool, on_frame, mappers: list,
+               prefetch: bool, stage_totals: dict):
+    """Track frames 0 … n−1; the map (created at the first keyframe) is appended to ``mappers``.
+
+    With ``prefetch`` the next frame is read and its stereo computed in a worker thread while the
+    current one is tracked (OpenCV releases the GIL: both cores work).
+    """
+    from concurrent.futures import ThreadPoolExecutor
+
     from tqdm import tqdm
 
     from omnivo.mapping.tsdf import TsdfMap
 
-    for i in tqdm(range(n), desc="omnivo run", unit="frame", disable=not progress, dynamic_ncols=True):
-        frame = seq[i]
-        t = time.perf_counter()
-        frame.top, frame.bottom  # read (and check) both images before tracking
-        read_s = time.perf_counter() - t
-        result = vo.track(frame)
-        log.write(_frame_line(result, read_s) + "\n")
-        if cfg.map.enabled and result.is_keyframe:
-            if not mappers:
-                h, w = result.bottom.shape[:2]
-                mappers.append(TsdfMap(cfg.map, h, w, seq.calib.baseline, seq.calib.fov_deg))
-            mappers[0].add(result.index, result.bottom, result.stereo)
-        if on_frame is not None:
-            on_frame(result)
+    with ThreadPoolExecutor(max_workers=1) as pool:
+        ahead = pool.submit(_load, vo, seq[0]) if prefetch and n else None
+        for i in tqdm(range(n), desc="omnivo run", unit="frame", disable=not progress, dynamic_ncols=True):
+            if ahead is not None:
+                frame, stereo, read_s, stereo_s = ahead.result()
+                ahead = pool.submit(_load, vo, seq[i + 1]) if i + 1 < n else None
+            else:
+                frame, stereo, read_s, stereo_s = _load(vo, seq[i])
+            result = vo.track(frame, stereo)
+            result.timings.update(read=read_s, stereo=stereo_s)
+            for stage in ("read", "stereo"):
+                stage_totals[stage] = stage_totals.get(stage, 0.0) + result.timings[stage]
+            log.write(_frame_line(result) + "\n")
+            if cfg.map.enabled and result.is_keyframe:
+                if not mappers:
+                    h, w = result.bottom.shape[:2]
+                    mappers.append(TsdfMap(cfg.map, h, w, seq.calib.baseline, seq.calib.fov_deg))
+                mappers[0].add(result.index, result.bottom, result.stereo)
+            if on_frame is not None:
+                on_frame(result)
 
 
 def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_track: float, state,

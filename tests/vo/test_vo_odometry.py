@@ -82,7 +82,7 @@ class TestOdometryWithGroundTruthDepth:
         assert r.faces.shape[0] == 6 and r.keyframe_faces.shape == r.faces.shape
         assert r.stereo.depth.shape == (H, W) and r.bottom.shape == (H, W, 3)
         assert r.keyframe_points.shape[1] == 3 and len(r.keyframe_points) > 50
-        assert set(r.timings) >= {"stereo", "keypoints", "flow", "align", "graph", "total"}
+        assert set(r.timings) >= {"stereo", "keypoints", "flow", "align", "graph", "track"}
         line = r.to_json()
         assert line["status"] == STATUS_TRACKED and "timings_ms" in line and "dropped_border" in line
 
@@ -106,10 +106,11 @@ class TestPredictionGate:
     def test_alignments_far_from_the_prediction_are_rejected(self, sequence):
         gt, frames = sequence
         cfg = OdometryConfig()
-        cfg.tracking.gate_translation_m = 1e-4  # the true motion (3 cm/frame) is far outside
+        cfg.tracking.gate_translation_m = 1e-5  # any real alignment differs more from its prediction
         results, run = track(frames[:6], cfg)
-        # frame 1: the constant-velocity prediction (standing still) is 3 cm off → rejected, lost
-        assert results[1].status == STATUS_LOST and "predicted motion" in results[1].reason
+        # frame 1 has no prediction (no velocity yet) and is tracked; from frame 2 on all are rejected
+        assert results[1].status == STATUS_TRACKED
+        assert all(r.status == STATUS_LOST and "predicted motion" in r.reason for r in results[2:])
         wide = OdometryConfig()
         wide.tracking.gate_translation_m = 0.1
         assert all(r.status != STATUS_LOST for r in track(frames[:6], wide)[0])
