@@ -81,8 +81,9 @@ def main(argv=None) -> int:
         for backend in args.backends:
             r = bench_folder(path, backend, args.max_pairs, args.repeat)
             rows.append(r)
-            print(f"{r['backend']:8s} {r['size']:>9s}  pairs: median {r['pairs']['median_ms']:6.1f} ms "
-                  f"(mean {r['pairs']['mean_ms']:.1f}, p90 {r['pairs']['p90_ms']:.1f}, CPU {r['pairs']['median_cpu_ms']:.1f})"
+            pr = r["pairs"]
+            print(f"{r['backend']:8s} {r['size']:>9s}  pairs: median {pr['median_ms']:6.1f} ms "
+                  f"(mean {pr['mean_ms']:.1f}, p90 {pr['p90_ms']:.1f}, CPU {pr['median_cpu_ms']:.1f})"
                   f"   stream: median {r['stream']['median_ms']:6.1f} ms (CPU {r['stream']['median_cpu_ms']:.1f})"
                   f"  [{r['pairs']['calls']} calls]", flush=True)
     load_after = os.getloadavg()

@@ -7,9 +7,9 @@ the bottom face frame: a vertical-baseline pinhole pair whose bottom pixel (x, y
 depth Z along the face axis in the top face at (x, y + f·B/Z) — columns are the epipolar lines,
 exactly as for the ERP, and the same matcher (:mod:`.matching`: gain normalisation, rotated SGBM,
 hole filling, guided filter, Gauss-Newton refinement, median, evidence-based uncertainty) applies
-(the ``sgbm`` backend's coarse range search and two-scale fusion are spherical-only). The face canvases are extended below the face by the
-search range (and around by ``context_pad``) so that pixels near the face's bottom edge can be
-matched and blocks at the face edges see real neighbours.
+(the ``sgbm`` backend's coarse range search and two-scale fusion are spherical-only). The face
+canvases are extended below the face by the search range (and around by ``context_pad``) so that
+pixels near the face's bottom edge can be matched and blocks at the face edges see real neighbours.
 
 Pinhole disparity d → depth along the face axis Z = f·B/d → radial depth r = Z·|(a, b, 1)| with
 (a, b) the normalised face coordinates → each ERP pixel reads the inverse radial depth of the side

@@ -7,9 +7,13 @@ the match at x − d in the right image, so callers rotate both images 90° cloc
 :func:`rotate_cw`), which makes the bottom image the reference "left" image.
 
 - :func:`create_sgbm`: OpenCV SGBM from a :class:`MatchingConfig`.
-- :func:`fill_holes_along_columns`: dense output by background filling along epipolar lines.
+- :func:`grey_pair`: grey conversion with gain normalisation.
+- :func:`fill_holes_along_columns`: dense output (background at occlusions, interpolation elsewhere).
+- :func:`guided_filter`: edge-aware smoothing of the disparity, guided by the reference image.
 - :func:`refine_subpixel`: Gauss-Newton (1-D Lucas-Kanade) steps on the windowed zero-mean SSD.
-- :func:`uncertainty_from_evidence`: disparity standard deviation from the matching evidence.
+- :func:`evidence_features`, :func:`uncertainty_from_features`: disparity standard deviation from the
+  matching evidence (a calibrated log-linear model).
+- :class:`ColumnPadding`: wrap-around padding for window filters on 360° images.
 """
 
 from __future__ import annotations

@@ -10,15 +10,24 @@ Pipeline (on the bottom-referenced ERP grid unless said; shared steps in :mod:`.
    rotated image) and, for a full sphere, with the true continuation over each pole (row H − 1 + k
    continues as row H − k at longitude + 180°) — so block windows and aggregation paths near the seam
    and the poles see real neighbours and the nadir side leaves room for the full disparity search.
-2. **SGBM** (OpenCV) with its left-right consistency check, uniqueness and speckle filters, over
-   [0, max disparity], the max being that of ``min_depth`` over all rows.
-3. **Per-row range check**: a disparity above that of ``min_depth`` at its row's polar angle θ
-   (the disparity of a depth depends on θ) is invalid, as are rows within ``polar_margin_deg`` of a pole.
-4. **Hole filling** along each column (epipolar line) with the background of the nearest valid
-   neighbours, so the output is dense wherever the geometry is defined.
-5. **Sub-pixel refinement** by Gauss-Newton steps on the zero-mean SSD against the original images,
-   then a median filter.
-6. **Uncertainty** from the matching evidence (:func:`.matching.uncertainty_from_evidence`).
+2. **Gain normalisation**: the top image's grey levels are scaled to the bottom's mean.
+3. **Search range**: an 8-path SGBM at 1/2^``coarse_levels`` resolution over the range of ``min_depth``
+   (the largest disparity of that depth over all rows) finds this frame's range (its
+   ``coarse_percentile`` + ``coarse_margin``), so a scene without near objects searches fewer disparities.
+4. **SGBM** (OpenCV) at full resolution with its left-right consistency check, uniqueness and speckle
+   filters; a disparity above that of ``min_depth`` at its row's polar angle θ (the disparity of a
+   depth depends on θ) is invalid, as are rows within ``polar_margin_deg`` of a pole.
+5. **Hole filling** along each column (epipolar line): background at occlusion edges, interpolation
+   elsewhere (:func:`.matching.fill_holes_along_columns`), so the output is dense wherever the
+   geometry is defined; then an edge-aware **guided filter** guided by the bottom image.
+6. **Two-scale fusion**: low-texture pixels where the full- and half-resolution (8-path) estimates
+   disagree take the half-resolution one.
+7. **Sub-pixel refinement** by Gauss-Newton steps on the windowed zero-mean SSD against the original
+   images (where the cost's curvature allows), then a median filter.
+8. **Uncertainty** from the matching evidence (:func:`.matching.uncertainty_from_features`).
+
+The window filters of steps 5–8 run on column-wrapped maps (:class:`.matching.ColumnPadding`), so the
+longitude seam has no border.
 """
 
 from __future__ import annotations
@@ -33,9 +42,10 @@ import numpy as np
 from ..geometry.erp import fov_radians, is_full_sphere, lat_range, polar_angle_rows
 from ..geometry.spherical_stereo import depth_to_disparity
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
-from .matching import (ColumnPadding, Evidence, MatchingConfig, box, create_sgbm, epipolar_gradient, fill_holes_along_columns,
-                       evidence_features, grey_pair, guided_filter, num_disparities, photometric_residual,
-                       postprocess, refine_subpixel, sgbm_disparity, uncertainty_from_features)
+from .matching import (ColumnPadding, Evidence, MatchingConfig, box, create_sgbm, epipolar_gradient,
+                       evidence_features, fill_holes_along_columns, grey_pair, guided_filter, num_disparities,
+                       photometric_residual, postprocess, refine_subpixel, sgbm_disparity,
+                       uncertainty_from_features)
 
 RANGE_TOLERANCE_PX = 1.0
 """Disparities up to this much above a row's ``min_depth`` limit are kept (sub-pixel slack)."""
@@ -219,7 +229,8 @@ def scale_tables(rig: RigGeometry, cfg: SgbmConfig, scale: int, levels: dict) ->
     small = RigGeometry(h, w, rig.fov_deg, rig.baseline)
     dmax = max_disparity_rows(small, cfg.min_depth)
     columns = ColumnPadding(max(1, FILTER_PAD // 2 ** scale), is_full_sphere(rig.fov_deg))
-    return ScaleTables(scale=scale, rig=small, cfg=cfg, max_disp_rows=(dmax[:, None] + RANGE_TOLERANCE_PX).astype(np.float32),
+    return ScaleTables(scale=scale, rig=small, cfg=cfg,
+                       max_disp_rows=(dmax[:, None] + RANGE_TOLERANCE_PX).astype(np.float32),
                        rows_ok=polar_valid_rows(small, cfg.polar_margin_deg), columns=columns, levels=levels)
 
 

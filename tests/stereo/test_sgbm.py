@@ -162,3 +162,13 @@ class TestGeometryTables:
         pad = pad_rotation(rig, 2, 2, 2)
         su = pad.index % 16
         assert su[0].max() == 0 and su[-1].min() == 15
+
+
+class TestPartialFieldOfView:
+    def test_cropped_erp(self):
+        """A 240° × 120° ERP: no seam to wrap, no pole to cross (edges are replicated instead)."""
+        fov = (-120.0, 120.0, -60.0, 60.0)
+        top, bottom, _, gt = render_pair(Scene(), BASELINE, 96, 192, fov)
+        r = stereo.load("sgbm")(top, bottom, Calib(baseline=BASELINE, fov_deg=fov))
+        assert r.valid.mean() > 0.95
+        assert np.median(np.abs(r.disparity - gt)[r.valid]) < 0.15
