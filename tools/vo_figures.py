@@ -3,11 +3,12 @@ uncertainty-filter ablation, map accuracy / completeness and frames per second, 
 
     .venv/bin/python tools/vo_figures.py SEQ [SEQ ...] [--work DIR] [--out results/vo_figures]
 
-Each sequence is run four times through ``omnivo.vo.run.run_sequence`` (what ``omnivo run`` does):
+Each sequence is run seven times through ``omnivo.vo.run.run_sequence`` (what ``omnivo run`` does):
 
     sgbm+map      omnivo run SEQ --out W/sgbm_map                       (map accuracy, fps with the map)
     sgbm          omnivo run SEQ --out W/sgbm --no-map                  (RTE/RRE/ATE, fps without the map)
     sgbm-nofilter omnivo run SEQ --out W/nofilter --no-map --config F   (lifting.filter: false)
+    sgbm-uniform[-nofilter|-strict]      (alignment.weighting: uniform; no filter; σ_r/r ≤ 0.1)
     gt            omnivo run SEQ --out W/gt --no-map --stereo gt        (ground-truth depth)
 
 and the figures are written to ``<out>.json`` and ``<out>.md`` (with the commands and the load
@@ -27,18 +28,34 @@ RUNS = {
     "sgbm+map": {"stereo": None, "map": True, "overrides": {}},
     "sgbm": {"stereo": None, "map": False, "overrides": {}},
     "sgbm-nofilter": {"stereo": None, "map": False, "overrides": {"lifting": {"filter": False}}},
+    "sgbm-uniform": {"stereo": None, "map": False, "overrides": {"alignment": {"weighting": "uniform"}}},
+    "sgbm-uniform-nofilter": {"stereo": None, "map": False,
+                              "overrides": {"alignment": {"weighting": "uniform"}, "lifting": {"filter": False}}},
+    "sgbm-uniform-strict": {"stereo": None, "map": False,
+                            "overrides": {"alignment": {"weighting": "uniform"},
+                                          "lifting": {"max_relative_depth_sigma": 0.1}}},
     "gt": {"stereo": "gt", "map": False, "overrides": {}},
 }
-NOFILTER_YAML = "lifting:\n  filter: false\n"
 
 
-def _command(seq: Path, out: Path, name: str, spec: dict, config_file: Path) -> str:
+def _config_file(work: Path, name: str, spec: dict) -> Path | None:
+    """The YAML file with the run's config overrides (None when it has none)."""
+    import yaml
+
+    if not spec["overrides"]:
+        return None
+    path = work / f"{name}.yaml"
+    path.write_text(yaml.safe_dump(spec["overrides"]))
+    return path
+
+
+def _command(seq: Path, out: Path, spec: dict, config_file: Path | None) -> str:
     cmd = f"omnivo run {seq} --out {out}"
     if not spec["map"]:
         cmd += " --no-map"
     if spec["stereo"]:
         cmd += f" --stereo {spec['stereo']}"
-    if spec["overrides"]:
+    if config_file is not None:
         cmd += f" --config {config_file}"
     return cmd
 
@@ -64,8 +81,7 @@ def run_matrix(sequences: list[Path], work: Path, runs: list[str]) -> dict:
     from omnivo.vo.run import run_sequence
 
     work.mkdir(parents=True, exist_ok=True)
-    config_file = work / "nofilter.yaml"
-    config_file.write_text(NOFILTER_YAML)
+    config_files = {name: _config_file(work, name, RUNS[name]) for name in runs}
     results = {"cpu_count": os.cpu_count(), "sequences": []}
     for seq in sequences:
         meta_path = seq / "meta.json"
@@ -79,12 +95,12 @@ def run_matrix(sequences: list[Path], work: Path, runs: list[str]) -> dict:
                 print(f"{seq.name:24s} {name:14s} skipped: the sequence has no depth/", flush=True)
                 continue
             out = work / seq.name / name.replace("+", "_")
-            cfg = load_config(overrides=spec["overrides"])
+            cfg = load_config(config_files[name])
             load_before = os.getloadavg()[0]
             t = time.perf_counter()
             summary = run_sequence(seq, out, stereo=spec["stereo"], config=cfg, build_map=spec["map"], progress=False)
             fig = _figures(summary)
-            fig.update(command=_command(seq, out, name, spec, config_file), wall_s=round(time.perf_counter() - t, 1),
+            fig.update(command=_command(seq, out, spec, config_files[name]), wall_s=round(time.perf_counter() - t, 1),
                        load_1min=[round(load_before, 2), round(os.getloadavg()[0], 2)])
             entry["runs"][name] = fig
             print(f"{seq.name:24s} {name:14s} " + " ".join(f"{k}={v}" for k, v in fig.items() if k != "command"),

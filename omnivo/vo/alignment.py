@@ -218,6 +218,10 @@ def align(points_src: np.ndarray, points_dst: np.ndarray, cov_src: np.ndarray, c
         fail.reason = f"{n} matches < {max(cfg.min_inliers, MIN_POINTS)}"
         return fail
     rng = np.random.default_rng(cfg.seed) if rng is None else rng
+    if cfg.weighting == "uniform":  # the ablation: every point alike, plain point-to-point distances
+        cov_src = cov_dst = np.broadcast_to(np.eye(3) * cfg.uniform_sigma_m ** 2, (n, 3, 3))
+    elif cfg.weighting != "covariance":
+        raise ValueError(f"unknown alignment weighting '{cfg.weighting}' (covariance, uniform)")
     info = residual_information(cov_src, cov_dst, T0[:3, :3])
     T, inl = ransac_kabsch(p, q, info, cfg, rng)
     if inl.sum() < cfg.min_inliers:

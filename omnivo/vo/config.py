@@ -106,6 +106,11 @@ class AlignmentConfig:
     """Kernel width in Mahalanobis units."""
     iterations: int = 10
     """Gauss-Newton iterations of the refinement."""
+    weighting: str = "covariance"
+    """``covariance`` (each point's ray-shaped covariance) or ``uniform`` (isotropic
+    ``uniform_sigma_m`` for every point: plain distances between matched 3D points, an ablation)."""
+    uniform_sigma_m: float = 0.05
+    """Point σ of the ``uniform`` weighting (sets the RANSAC inlier distance and the covariance)."""
     scale_covariance: bool = True
     """Scale the pose covariance by the a-posteriori variance factor when it exceeds 1."""
     seed: int = 0

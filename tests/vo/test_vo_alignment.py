@@ -119,3 +119,19 @@ class TestAlign:
         cov = np.eye(3)[None].repeat(200, 0) * 1e-4
         res = align(p, q, cov, cov, AlignmentConfig())
         assert not res.success
+
+
+class TestUniformWeighting:
+    def test_recovers_motion_and_rejects_outliers(self):
+        rng = np.random.default_rng(11)
+        T = random_motion(rng)
+        p, q, cp, cq, outl = matched_points(rng, T, n=300, outlier_fraction=0.3)
+        res = align(p, q, cp, cq, AlignmentConfig(weighting="uniform", uniform_sigma_m=0.2))
+        assert res.success and np.linalg.norm(res.T_dst_src[:3, 3] - T[:3, 3]) < 0.05
+        assert (res.inliers & outl).sum() <= 0.05 * outl.sum()
+
+    def test_unknown_weighting(self):
+        rng = np.random.default_rng(12)
+        p, q, cp, cq, _ = matched_points(rng, np.eye(4), n=30)
+        with pytest.raises(ValueError, match="weighting"):
+            align(p, q, cp, cq, AlignmentConfig(weighting="equal"))
