@@ -102,3 +102,15 @@ class TestEvalMap:
         assert main(["eval-map", str(out / "map_points.ply"), str(seq / "scene.ply"), "--est",
                      str(out / "trajectory.tum")]) == 2
         assert "--gt" in capsys.readouterr().err
+
+
+class TestPrefetch:
+    def test_same_trajectory_with_and_without_the_worker_thread(self, seq, tmp_path):
+        from omnivo.vo.run import run_sequence
+
+        a = run_sequence(seq, tmp_path / "a", stereo="gt", build_map=False, progress=False, prefetch=True,
+                         max_frames=5, evaluate=False)
+        b = run_sequence(seq, tmp_path / "b", stereo="gt", build_map=False, progress=False, prefetch=False,
+                         max_frames=5, evaluate=False)
+        np.testing.assert_allclose(a.poses, b.poses, atol=1e-9)
+        assert a.metrics is None and len(a.poses) == 5
