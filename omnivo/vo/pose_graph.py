@@ -16,6 +16,8 @@ import numpy as np
 from .config import PoseGraphConfig
 
 ROT_DOF = 3
+MAX_EDGE_VARIANCE = 4.0
+"""Largest eigenvalue of an edge covariance (rad² / m²; σ = 2 m or 115°: no information)."""
 
 
 def _noise_from_covariance(cov: np.ndarray):
@@ -44,6 +46,9 @@ class PoseGraph:
         self.cfg = cfg
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(cfg.relinearize_threshold)
+        # QR: Cholesky reported an indeterminate system on a well-constrained chain (a rendered
+        # outdoor sequence, uniform-weighted alignments); QR solves it.
+        params.setFactorization("QR")
         self._isam = gtsam.ISAM2(params)
         self._graph = gtsam.NonlinearFactorGraph()
         self._values = gtsam.Values()
@@ -70,15 +75,28 @@ class PoseGraph:
 
     def add_edge(self, key_a: int, key_b: int, T_a_b: np.ndarray, covariance: np.ndarray,
                  robust: bool = True) -> None:
-        """Add ``BetweenFactorPose3(a, b, T_a_b)`` with covariance (6, 6) (floored, robust kernel)."""
+        """Add ``BetweenFactorPose3(a, b, T_a_b)`` with covariance (6, 6) (conditioned, robust kernel);
+        an edge with a non-finite covariance is skipped."""
         import gtsam
 
-        cov = 0.5 * (covariance + covariance.T) + self._cov_floor
+        cov = self._conditioned(covariance)
+        if cov is None:
+            return
         noise = _noise_from_covariance(cov)
         if robust:
             noise = _robust(noise, self.cfg.robust_kernel, self.cfg.robust_scale)
         self._graph.add(gtsam.BetweenFactorPose3(key_a, key_b, gtsam.Pose3(np.asarray(T_a_b, float)), noise))
         self.num_edges += 1
+
+    def _conditioned(self, covariance: np.ndarray) -> np.ndarray | None:
+        """Symmetric, floored, with eigenvalues at most ``MAX_EDGE_VARIANCE`` (a nearly degenerate
+        alignment must not make ISAM2's system indeterminate); None if not finite."""
+        cov = 0.5 * (covariance + covariance.T)
+        if not np.all(np.isfinite(cov)):
+            return None
+        w, V = np.linalg.eigh(cov)
+        cov = (V * np.clip(w, 0.0, MAX_EDGE_VARIANCE)) @ V.T
+        return cov + self._cov_floor
 
     def fallback_covariance(self) -> np.ndarray:
         """Covariance (6, 6) of a constant-velocity edge (lost frames)."""
@@ -87,13 +105,13 @@ class PoseGraph:
         return np.diag(s ** 2)
 
     def update(self) -> None:
-        """Run one ISAM2 update with the factors and values added since the last one."""
+        """Run one ISAM2 update with the factors and values added since the last one (they are
+        handed over even when GTSAM raises, so a later update does not add them twice)."""
         import gtsam
 
-        self._isam.update(self._graph, self._values)
-        self._graph = gtsam.NonlinearFactorGraph()
-        self._values = gtsam.Values()
-        self._estimate = None
+        graph, values = self._graph, self._values
+        self._graph, self._values, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), None
+        self._isam.update(graph, values)
 
     def _current(self):
         if self._estimate is None:
