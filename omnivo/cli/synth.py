@@ -108,7 +108,8 @@ def run_bench(args) -> int:
     res = run_benchmark(count=args.count, workers=args.workers, width=w, height=h, layout=args.layout,
                         seed=args.seed, results=args.output)
     load = " ".join(f"{x:.2f}" for x in res.load_average_before)
-    print(f"{res.pairs_per_second:.2f} pairs/s at {w}x{h} ({res.pairs} pairs, {res.workers} workers, "
+    print(f"{res.pairs_per_second:.2f} pairs/s at {w}x{h} ({res.steady_pairs_per_second:.2f} after start-up; "
+          f"{res.pairs} pairs, {res.workers} workers, "
           f"{res.cpu_count} CPUs, load average before {load}); {res.cpu_seconds_per_pair:.3f} CPU s per pair "
           f"= {res.idle_pairs_per_second:.2f} pairs/s on {res.workers} idle cores; written to {args.output}")
     return 0

@@ -27,6 +27,8 @@ class BenchResult:
     seconds: float
     pairs_per_second: float
     """Measured: pairs / wall time of the whole run (worker start-up included)."""
+    steady_pairs_per_second: float
+    """Measured: the rate once the first scene came back (worker start-up excluded)."""
     cpu_seconds_per_pair: float
     """CPU time one pair took in a worker (scene share, rendering, writing)."""
     idle_pairs_per_second: float
@@ -46,6 +48,7 @@ def run_benchmark(count: int = 24, workers: int = 2, width: int = 512, height: i
         res = generate_pairs(Path(tmp) / "pairs", cfg, workers=workers)
     out = BenchResult(pairs=count, workers=workers, width=width, height=height, layout=layout,
                       seconds=round(res.seconds, 3), pairs_per_second=round(res.pairs_per_second, 3),
+                      steady_pairs_per_second=round(res.steady_pairs_per_second, 3),
                       cpu_seconds_per_pair=round(res.cpu_seconds_per_pair, 4),
                       idle_pairs_per_second=round(workers / res.cpu_seconds_per_pair, 3),
                       cpu_count=os.cpu_count() or 1, load_average_before=before, load_average_after=os.getloadavg(),

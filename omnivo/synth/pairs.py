@@ -53,6 +53,8 @@ class PairsResult:
     count: int
     seconds: float
     pairs_per_second: float
+    steady_pairs_per_second: float
+    """Rate after the first scene came back (worker start-up excluded)."""
     cpu_seconds_per_pair: float
     kinds: dict[str, int]
 
@@ -128,14 +130,19 @@ def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwri
     tasks = [_Task(cfg, str(root), s) for s in range(n_scenes)]
     t0 = time.perf_counter()
     kinds: Counter = Counter()
-    cpu = 0.0
+    cpu, first = 0.0, None
     for scene_kinds, scene_cpu in run_ordered(_write_scene, tasks, workers, "synth pairs", total=cfg.count,
                                               weight=lambda r: len(r[0])):
+        if first is None:
+            first = (time.perf_counter(), len(scene_kinds))
         kinds.update(scene_kinds)
         cpu += scene_cpu
     seconds = time.perf_counter() - t0
+    later = cfg.count - first[1]
+    steady = later / (t0 + seconds - first[0]) if later > 0 and t0 + seconds > first[0] else cfg.count / seconds
     settings = dataclasses.asdict(dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=0)))
     write_pairs_index(root, cfg.count, cfg.render.width, cfg.render.height, cfg.render.fov_deg,
                       {"tool": "omnivo synth pairs", "settings": settings})
     return PairsResult(root=root, count=cfg.count, seconds=seconds, pairs_per_second=cfg.count / seconds,
-                       cpu_seconds_per_pair=cpu / cfg.count, kinds=dict(sorted(kinds.items())))
+                       steady_pairs_per_second=steady, cpu_seconds_per_pair=cpu / cfg.count,
+                       kinds=dict(sorted(kinds.items())))
