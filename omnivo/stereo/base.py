@@ -32,7 +32,7 @@ from ..geometry.erp import fov_radians, lat_range, polar_angle_rows
 MAX_CACHED_GEOMETRIES = 4
 """Lookup-table sets kept per matcher (one per distinct image geometry seen recently)."""
 
-_BUILTIN_MODULES = ("sgbm", "cubemap_backend")
+_BUILTIN_MODULES = ("sgbm", "cubemap_backend", "hos")
 """Modules of this package that register built-in backends (imported on first registry use)."""
 
 

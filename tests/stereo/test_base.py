@@ -118,6 +118,15 @@ def _image_backend(name: str) -> None:
 class TestContract:
     """Shapes, dtypes, units and invalid marking of every registered backend."""
 
+    @pytest.fixture(autouse=True)
+    def _skip_without_weights(self, name):
+        """A learned backend without bundled weights (``hos`` before its checkpoint ships) cannot run
+        with its default config; it is tested with a checkpoint made in its own tests."""
+        missing = getattr(stereo.backend_class(name), "weights_missing", None)
+        reason = missing() if missing is not None else None
+        if reason:
+            pytest.skip(f"'{name}': {reason}")
+
     def test_result_contract(self, name, room_pair):
         _image_backend(name)
         from omnivo.geometry.spherical_stereo import disparity_px_to_depth

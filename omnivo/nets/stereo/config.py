@@ -69,6 +69,19 @@ PRESETS: dict[str, dict[str, Any]] = {
         "max_disparity": 256,
         "iterations": 22,
     },
+    "micro": {  # a minimal network (≈ 0.2 M parameters) for tests and pipeline smoke runs, not for use
+        "prior": {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "cross": {"heads": 2},
+                  "decoder": {"level_channels": [8, 16], "scales": [4.0, 2.0], "fusion_channels": 8},
+                  "head": {"hidden_channels": 8}},
+        "features": {"side_channels": [8, 16], "context_channels": [8, 16]},
+        "adapter": {"channels": 8},
+        "cost_volume": {"groups": 4, "concat_channels": 4},
+        "cost_filter": {"channels": 4},
+        "update": {"hidden_dims": [16, 16], "corr_channels": 16, "disparity_channels": 8, "motion_channels": 16,
+                   "head_channels": 16},
+        "max_disparity": 32,
+        "iterations": 3,
+    },
 }
 """Overrides of the defaults per preset name."""
 
