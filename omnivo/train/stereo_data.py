@@ -84,15 +84,18 @@ class StereoSamples(Dataset):
         return out
 
 
+def eval_dataset(folders: Sequence[str], max_pairs: int | None = None) -> Dataset:
+    """Whole, unaugmented pairs of ``folders`` (the first ``max_pairs``, None = all)."""
+    dataset: Dataset = StereoSamples(SynthStereoDataset(find_roots(folders), augment=None))
+    if max_pairs is not None and max_pairs < len(dataset):
+        dataset = Subset(dataset, range(max_pairs))
+    return dataset
+
+
 def build_stereo_datasets(section: Mapping[str, Any] | None, seed: int, where: str) -> tuple[Dataset, Dataset | None]:
     """(train, val) datasets of a ``data`` section (val None without held-out folders)."""
     cfg = data_config(section, where)
     if not cfg.train:
         raise ConfigError(f"{where}.train: no training folders given")
     train = StereoSamples(SynthStereoDataset(find_roots(cfg.train), cfg.augment, seed=seed))
-    if not cfg.val:
-        return train, None
-    val: Dataset = StereoSamples(SynthStereoDataset(find_roots(cfg.val), augment=None))
-    if cfg.max_val_pairs is not None and cfg.max_val_pairs < len(val):
-        val = Subset(val, range(cfg.max_val_pairs))
-    return train, val
+    return train, (eval_dataset(cfg.val, cfg.max_val_pairs) if cfg.val else None)

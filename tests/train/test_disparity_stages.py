@@ -1,5 +1,9 @@
 """Stages 2 (disparity) and 3 (uncertainty) of the stereo network: configs, what is frozen, an
-overfit check, and micro runs through the shared trainer."""
+overfit check, micro runs through the shared trainer, and the prior ablation tool."""
+
+import importlib.util
+import json
+from pathlib import Path
 
 import pytest
 import torch
@@ -8,14 +12,16 @@ from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import load_weights
 from omnivo.nets.normal import NormalEstimator, normal_config
 from omnivo.nets.normal.inference import save_normal_estimator
+from omnivo.nets.stereo import HOmniStereo, stereo_config
 from omnivo.nets.stereo.config import PRESETS
-from omnivo.nets.stereo.inference import load_hos_model
+from omnivo.nets.stereo.inference import STAGE_DISPARITY, load_hos_model, save_hos_model
 from omnivo.train.config import run_config
 from omnivo.train.disparity_stage import STAGE as DISPARITY
 from omnivo.train.stages import get_stage
 from omnivo.train.trainer import make_optimizer, train
 from omnivo.train.uncertainty_stage import STAGE as UNCERTAINTY
 
+TOOL = Path(__file__).resolve().parents[2] / "tools" / "hos_prior_ablation.py"
 H, W = 32, 64
 CROP = (32, 48)
 DATA_AUGMENT = {"resize_height": [32, 40], "crop": list(CROP)}
@@ -145,3 +151,28 @@ class TestUncertaintyStage:
         model = load_hos_model(result.weights)  # a stage-3 weights file
         assert sum(p.numel() for p in model.parameters()) == \
             sum(p.numel() for p in stage2.model.parameters())
+
+
+@pytest.fixture(scope="module")
+def tool():
+    spec = importlib.util.spec_from_file_location("hos_prior_ablation", TOOL)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+class TestPriorAblationTool:
+    def test_table_of_both_variants(self, tool, data, stage2, tmp_path, capsys):
+        torch.manual_seed(0)
+        side = save_hos_model(tmp_path / "side.pt", HOmniStereo(stereo_config({"preset": "micro", "use_prior": False})),
+                              STAGE_DISPARITY)
+        common = ["--config", "unused.yaml", "--val", str(data / "val"), "--device", "cpu"]
+        assert tool.main(common + ["--with-prior", str(stage2.weights), "--side-only", str(side),
+                                   "--out", str(tmp_path / "abl")]) == 0
+        rows = json.loads((tmp_path / "abl.json").read_text())["rows"]
+        assert [r["variant"] for r in rows] == ["prior", "side_only"]
+        assert all(r["metrics"]["pairs"] == 1 and r["metrics"]["mae"] > 0 for r in rows)
+        assert "Side CNN alone" in (tmp_path / "abl.md").read_text()
+        assert tool.main(common + ["--with-prior", str(side), "--side-only", str(stage2.weights),
+                                   "--out", str(tmp_path / "swapped")]) == 2
+        assert "trained with use_prior False, given as the 'prior' variant" in capsys.readouterr().err
