@@ -299,14 +299,22 @@ class Odometry:
             self.graph.update()
             T_world_cur = self._pose_of(frame.index)
         if status == STATUS_TRACKED:
-            self._velocity = invert(self._T_world_prev) @ T_world_cur
-            self._since_tracked, self._velocity_known = 1, True
+            self._set_velocity(invert(self._T_world_prev) @ T_world_cur)
         else:
             self._since_tracked += 1
         if self._textured(cur):
             self._prev = cur
         self._prev_index, self._T_world_prev = frame.index, T_world_cur
         return self._result(frame, status, bool(kf_reason), cur, kf, top, bottom, kf_edge, T_world_cur, reason)
+
+    def _set_velocity(self, T_prev_cur: np.ndarray) -> None:
+        """Keep the last step for the constant-velocity prediction, unless it is implausible (more
+        than a keyframe's motion in one frame): then the motion is taken as unknown."""
+        kc = self.cfg.keyframes
+        plausible = (np.linalg.norm(T_prev_cur[:3, 3]) <= kc.max_translation_m
+                     and np.degrees(rotation_angle(T_prev_cur[:3, :3])) <= kc.max_rotation_deg)
+        self._velocity = T_prev_cur if plausible else np.eye(4)
+        self._since_tracked, self._velocity_known = 1, bool(plausible)
 
     def _align_to_references(self, kf: TrackedView, cur: TrackedView, T_cv: np.ndarray, timer: _Timer):
         """Edges of ``cur`` (keyframe edge first) and the keyframe edge (successful or not).

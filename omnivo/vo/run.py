@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 
 from omnivo import __version__
-from omnivo.errors import InputError, OmnivoError, SequenceError
+from omnivo.errors import OmnivoError, SequenceError
 from .config import OdometryConfig, load_config
 from .odometry import FrameResult, Odometry, RunResult
 
@@ -98,8 +98,8 @@ def _trajectory_metrics(seq, run: RunResult) -> dict | None:
     est = PoseTrajectory3D(poses_se3=list(run.poses), timestamps=run.timestamps.copy())
     try:
         return evaluate(ref, est).to_dict()
-    except InputError as exc:  # e.g. a degenerate (collapsed) trajectory: report it, keep the outputs
-        return {"error": str(exc)}
+    except Exception as exc:  # noqa: BLE001 - a degenerate trajectory (InputError, evo's own errors):
+        return {"error": f"{type(exc).__name__}: {exc}"}  # report it, keep the outputs
 
 
 def _check_inputs(seq, cfg: OdometryConfig) -> None:
