@@ -119,6 +119,11 @@ class WrapConv3d(_WrapConv, nn.Conv3d, LonAware):
         self.lon_pad = p
 
     def _conv(self, x: torch.Tensor, padding: tuple[int, ...]) -> torch.Tensor:
+        if x.device.type == "cpu" and x.dtype == torch.float32 and torch.backends.mkldnn.is_available():
+            # torch's dispatch heuristic sends single-sample volumes with N·C·D·H ≤ 20480 (a 512×256
+            # pair at inference) to its reference 3D kernel, ~10× slower than oneDNN's
+            return torch.ops.aten.mkldnn_convolution(x, self.weight, self.bias, padding, self.stride,
+                                                     self.dilation, self.groups)
         return F.conv3d(x, self.weight, self.bias, self.stride, padding)
 
 
