@@ -123,8 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     out.parent.mkdir(parents=True, exist_ok=True)
     table = markdown_table(rows)
     out.with_suffix(".json").write_text(json.dumps({"val": args.val, "rows": rows}, indent=1) + "\n")
-    out.with_suffix(".md").write_text(f"# H-OmniStereo prior ablation (stage 2)\n\nHeld-out data: {', '.join(args.val)} "
-                                      f"({rows[0]['metrics']['pairs']} pairs, whole images).\n\n{table}\n")
+    out.with_suffix(".md").write_text(f"# H-OmniStereo prior ablation (stage 2)\n\nHeld-out data: "
+                                      f"{', '.join(args.val)} ({rows[0]['metrics']['pairs']} pairs, whole "
+                                      f"images).\n\n{table}\n")
     print(table)
     print(f"wrote {out.with_suffix('.json')} and {out.with_suffix('.md')}")
     return 0

@@ -65,7 +65,8 @@ def freeze(module: nn.Module | None) -> None:
 
 def images_uint8(batch_images: torch.Tensor) -> np.ndarray:
     """(B, 3, H, W) float in [0, 1] → (B, H, W, 3) uint8."""
-    return (batch_images.permute(0, 2, 3, 1).float().cpu().numpy() * UINT8_MAX + 0.5).clip(0, UINT8_MAX).astype(np.uint8)
+    scaled = batch_images.permute(0, 2, 3, 1).float().cpu().numpy() * UINT8_MAX + 0.5
+    return scaled.clip(0, UINT8_MAX).astype(np.uint8)
 
 
 def evaluate_batches(model: HOmniStereo, batches: Iterable[dict[str, torch.Tensor]], device: torch.device,

@@ -68,7 +68,8 @@ class TestCheckpointErrors:
         top, bottom = _pair()
         with pytest.raises(InputError, match="checkpoint not found"):
             stereo.load("hos", checkpoint=str(tmp_path / "nope.pt"))(top, bottom, Calib(baseline=0.2))
-        stage2 = save_hos_model(tmp_path / "stage2.pt", HOmniStereo(stereo_config({"preset": "micro"})), STAGE_DISPARITY)
+        micro = HOmniStereo(stereo_config({"preset": "micro"}))
+        stage2 = save_hos_model(tmp_path / "stage2.pt", micro, STAGE_DISPARITY)
         with pytest.raises(ConfigError, match="stage 'disparity', expected 'uncertainty'"):
             stereo.load("hos", checkpoint=str(stage2))(top, bottom, Calib(baseline=0.2))
 

@@ -48,11 +48,14 @@ def data(tmp_path_factory):
 @pytest.fixture(scope="module")
 def stage2(data, tmp_path_factory):
     """A 2-step stage-2 run through the trainer."""
-    out = tmp_path_factory.mktemp("stage2")
-    cfg = run_config({"stage": "disparity", "model": stage2_section(data), "data": data_section(data),
-                      "optim": {"lr": 1e-3, "warmup_steps": 1},
-                      "train": {"steps": 2, "batch_size": 2, "num_workers": 0, "log_every": 1, "checkpoint_every": 0}})
-    return train(cfg, out, progress=False)
+    return train(micro_run("disparity", stage2_section(data), data), tmp_path_factory.mktemp("stage2"), progress=False)
+
+
+def micro_run(stage, model, data):
+    """A 2-step run config of ``stage`` with the ``model`` section on the test data."""
+    return run_config({"stage": stage, "model": model, "data": data_section(data),
+                       "optim": {"lr": 1e-3, "warmup_steps": 1},
+                       "train": {"steps": 2, "batch_size": 2, "num_workers": 0, "log_every": 1, "checkpoint_every": 0}})
 
 
 def stage2_section(data, **over):
@@ -143,14 +146,11 @@ class TestUncertaintyStage:
         assert changed and changed <= trainable and logs["mean_sigma"] > 0
 
     def test_stage3_run_makes_the_backend_checkpoint(self, data, stage2, tmp_path):
-        cfg = run_config({"stage": "uncertainty", "model": {"stage2_checkpoint": str(stage2.weights)},
-                          "data": data_section(data), "optim": {"lr": 1e-3, "warmup_steps": 1},
-                          "train": {"steps": 2, "batch_size": 2, "num_workers": 0, "log_every": 1, "checkpoint_every": 0}})
-        result = train(cfg, tmp_path, progress=False)
+        result = train(micro_run("uncertainty", {"stage2_checkpoint": str(stage2.weights)}, data), tmp_path,
+                       progress=False)
         assert {"ause", "sparsification_half"} <= set(result.metrics)
         model = load_hos_model(result.weights)  # a stage-3 weights file
-        assert sum(p.numel() for p in model.parameters()) == \
-            sum(p.numel() for p in stage2.model.parameters())
+        assert sum(p.numel() for p in model.parameters()) == sum(p.numel() for p in stage2.model.parameters())
 
 
 @pytest.fixture(scope="module")

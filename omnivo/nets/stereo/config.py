@@ -92,7 +92,8 @@ def _check(cfg: HOmniStereoConfig, where: str) -> None:
             raise ConfigError(f"{where}.{key}: {message}")
 
     step = FEATURE_STRIDE * CANDIDATE_MULTIPLE
-    need(cfg.max_disparity > 0 and cfg.max_disparity % step == 0, "max_disparity", f"must be a positive multiple of {step}")
+    need(cfg.max_disparity > 0 and cfg.max_disparity % step == 0, "max_disparity",
+         f"must be a positive multiple of {step}")
     need(cfg.iterations >= 1, "iterations", "must be ≥ 1")
     need(len(cfg.update.hidden_dims) >= 1 and min(cfg.update.hidden_dims) > 0, "update.hidden_dims",
          "needs at least one positive width")

@@ -75,7 +75,8 @@ class HOmniStereo(nn.Module):
         self.adapter = None
         channels = self.side.out_channels
         if self.prior is not None:
-            self.adapter = SideTuningAdapter(self.prior.latent_channels, self.prior.latent_stride, channels, cfg.adapter)
+            self.adapter = SideTuningAdapter(self.prior.latent_channels, self.prior.latent_stride, channels,
+                                             cfg.adapter)
             channels = self.adapter.out_channels
         self.candidates = cfg.max_disparity // FEATURE_STRIDE
         self.cost_volume = HybridCostVolume(channels, self.candidates, cfg.cost_volume)

@@ -6,7 +6,8 @@ import torch
 
 from omnivo.nets.normal import lonlat_map
 from omnivo.nets.stereo.adapter import AdapterConfig, SideTuningAdapter
-from omnivo.nets.stereo.corr_lookup import CorrelationPyramid, LookupConfig, level_position, lookup_channels, sample_candidates
+from omnivo.nets.stereo.corr_lookup import (CorrelationPyramid, LookupConfig, level_position, lookup_channels,
+                                            sample_candidates)
 from omnivo.nets.stereo.cost_filter import AttentiveCostFilter, CostFilterConfig, soft_argmin
 from omnivo.nets.stereo.cost_volume import (CostVolumeConfig, HybridCostVolume, concatenation_volume,
                                             groupwise_correlation, shift_up)

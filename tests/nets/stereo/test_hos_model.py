@@ -36,8 +36,8 @@ class TestConfig:
         assert stereo_config(None) == tiny
 
     def test_round_trip_stores_the_full_prior(self):
-        cfg = stereo_config({"preset": "tiny", "prior": {"preset": "tiny", "vit": {"depth": 4, "feature_blocks": [1, 2, 3]}},
-                             "update": {"hidden_dims": [24]}})
+        prior = {"preset": "tiny", "vit": {"depth": 4, "feature_blocks": [1, 2, 3]}}
+        cfg = stereo_config({"preset": "tiny", "prior": prior, "update": {"hidden_dims": [24]}})
         stored = config_dict(cfg)
         assert "preset" not in stored["prior"] and stored["prior"]["vit"]["depth"] == 4
         assert stereo_config(stored) == cfg
