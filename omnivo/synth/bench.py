@@ -28,7 +28,7 @@ class BenchResult:
     pairs_per_second: float
     """Measured: pairs / wall time of the whole run (worker start-up included)."""
     steady_pairs_per_second: float
-    """Measured: the rate once the first scene came back (worker start-up excluded)."""
+    """Measured: the rate once every worker delivered its first scene (start-up excluded)."""
     cpu_seconds_per_pair: float
     """CPU time one pair took in a worker (scene share, rendering, writing)."""
     idle_pairs_per_second: float

@@ -54,7 +54,7 @@ class PairsResult:
     seconds: float
     pairs_per_second: float
     steady_pairs_per_second: float
-    """Rate after the first scene came back (worker start-up excluded)."""
+    """Rate after every worker delivered its first scene (worker start-up excluded)."""
     cpu_seconds_per_pair: float
     kinds: dict[str, int]
 
@@ -120,6 +120,16 @@ def _write_scene(task: _Task) -> tuple[list[str], float]:
     return kinds, time.process_time() - cpu
 
 
+def _steady_rate(arrivals: list[tuple[float, int]], workers: int) -> float | None:
+    """Pairs per second after every worker delivered its first scene (start-up excluded), or None
+    when there are too few scenes to tell."""
+    if len(arrivals) <= workers:
+        return None
+    t_start = arrivals[workers - 1][0]
+    span = arrivals[-1][0] - t_start
+    return sum(n for _, n in arrivals[workers:]) / span if span > 0 else None
+
+
 def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwrite: bool = False) -> PairsResult:
     """Render ``cfg.count`` pairs into ``root`` with ``workers`` processes → ``PairsResult``."""
     check_config(cfg, workers)
@@ -130,16 +140,14 @@ def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwri
     tasks = [_Task(cfg, str(root), s) for s in range(n_scenes)]
     t0 = time.perf_counter()
     kinds: Counter = Counter()
-    cpu, first = 0.0, None
+    cpu, arrivals = 0.0, []
     for scene_kinds, scene_cpu in run_ordered(_write_scene, tasks, workers, "synth pairs", total=cfg.count,
                                               weight=lambda r: len(r[0])):
-        if first is None:
-            first = (time.perf_counter(), len(scene_kinds))
+        arrivals.append((time.perf_counter(), len(scene_kinds)))
         kinds.update(scene_kinds)
         cpu += scene_cpu
     seconds = time.perf_counter() - t0
-    later = cfg.count - first[1]
-    steady = later / (t0 + seconds - first[0]) if later > 0 and t0 + seconds > first[0] else cfg.count / seconds
+    steady = _steady_rate(arrivals, workers) or cfg.count / seconds
     settings = dataclasses.asdict(dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=0)))
     write_pairs_index(root, cfg.count, cfg.render.width, cfg.render.height, cfg.render.fov_deg,
                       {"tool": "omnivo synth pairs", "settings": settings})
