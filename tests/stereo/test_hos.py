@@ -15,6 +15,16 @@ from omnivo.nets.stereo.inference import STAGE_DISPARITY, save_hos_model
 from omnivo.stereo.hos import HosMatcher
 
 
+@pytest.fixture(autouse=True, scope="module")
+def one_torch_thread():
+    """torch on one thread here: tiny tensors, and busy-waiting OpenMP threads on a shared CPU made
+    these tests several times slower (restored afterwards)."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
 @pytest.fixture(scope="module")
 def checkpoint(tmp_path_factory):
     torch.manual_seed(0)
