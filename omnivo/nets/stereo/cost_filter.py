@@ -112,8 +112,9 @@ class AttentiveCostFilter(nn.Module, LonAware):
 
 
 def soft_argmin(cost: torch.Tensor) -> torch.Tensor:
-    """Cost logits (B, D, H, W) (higher = more likely) → expected candidate index (B, 1, H, W)."""
+    """Cost logits (B, D, H, W) (higher = more likely) → expected candidate index (B, 1, H, W), float32
+    (also under mixed precision: the refinement accumulates onto it)."""
     prob = torch.softmax(cost.float(), dim=1)
     index = torch.arange(cost.shape[1], device=cost.device, dtype=prob.dtype).view(1, -1, 1, 1)
-    return (prob * index).sum(dim=1, keepdim=True).to(cost.dtype)
+    return (prob * index).sum(dim=1, keepdim=True)
 
