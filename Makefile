@@ -1,8 +1,8 @@
 # Fresh machine: `make demo` or `make test` (each sets up .venv first; see tools/setup_env.sh).
 VENV_BIN := .venv/bin
-REAL_SEQUENCE := ../shared/data/360sdnet_realworld/room
-DEMO_SEQUENCE := $(if $(wildcard $(REAL_SEQUENCE)/calib.yaml),$(REAL_SEQUENCE),sequences/sample)
-DEMO_CMD := $(VENV_BIN)/omnivo info $(DEMO_SEQUENCE)
+DEMO_CMD := $(VENV_BIN)/omnivo demo
+# Idle OpenMP threads spinning on a small shared CPU slow torch several-fold.
+export OMP_WAIT_POLICY ?= PASSIVE
 
 .PHONY: setup test demo
 
