@@ -37,7 +37,7 @@ def _checkpoint(variant: str, given: str | None, args) -> Path:
         return Path(given)
     from omnivo.cli.stereo import parse_settings
     from omnivo.cli.train import dotted_overrides
-    from omnivo.nets.configs import merge
+    from omnivo.config import merge
     from omnivo.train.config import load_run_config
     from omnivo.train.trainer import train
 

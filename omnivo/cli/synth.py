@@ -36,7 +36,7 @@ def register(subparsers) -> None:
     sub = p.add_subparsers(dest="synth_command", metavar="WHAT", required=True)
 
     pp = sub.add_parser("pairs", help="training pairs with depth, disparity, masks and normals")
-    pp.add_argument("out", help="output folder (see docs/readme_synth.md for the layout)")
+    pp.add_argument("out", help="output folder (layout: README.md, section 'Pairs folder')")
     pp.add_argument("--count", type=int, required=True, help="number of pairs")
     pp.add_argument("--pairs-per-scene", type=int, default=4, help="rigs per random scene (default 4)")
     _common(pp, "mixed")

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal, Mapping
 
-from omnivo.nets.configs import from_dict, load_yaml, merge
+from omnivo.config import from_dict, load_yaml, merge
 
 
 @dataclass

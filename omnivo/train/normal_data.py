@@ -30,7 +30,7 @@ import torch
 from omnivo.errors import ConfigError, SequenceError
 from omnivo.geometry.erp import fov_radians, lonlat_grid
 from omnivo.geometry.normals import cam_to_heading_aligned, normals_from_depth
-from omnivo.nets.configs import from_dict, merge, to_dict
+from omnivo.config import from_dict, merge, to_dict
 from omnivo.synth.dataset import StereoAugment, photometric_jitter
 
 NORMALS_DIR = "normals"

@@ -19,7 +19,7 @@ import torch
 from torch.utils.data import Dataset, Subset
 
 from omnivo.errors import ConfigError
-from omnivo.nets.configs import from_dict
+from omnivo.config import from_dict
 from omnivo.nets.normal.ray_embedding import lonlat_map
 from omnivo.synth.dataset import StereoAugment, SynthStereoDataset
 

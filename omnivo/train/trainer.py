@@ -24,7 +24,7 @@ from torch.utils.data import DataLoader
 
 from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import save_weights, weights_payload
-from omnivo.nets.configs import to_dict
+from omnivo.config import to_dict
 
 from .checkpoint import FINAL, LAST, LoopState, load_training_checkpoint, save_training_checkpoint
 from .config import LoopConfig, OptimConfig, RunConfig

@@ -20,7 +20,7 @@ from torch import nn
 
 from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import load_state_strict, load_weights
-from omnivo.nets.configs import from_dict
+from omnivo.config import from_dict
 from omnivo.nets.stereo.config import HOmniStereoConfig, config_dict, stereo_config
 from omnivo.nets.stereo.inference import STAGE_DISPARITY, STAGE_UNCERTAINTY
 from omnivo.nets.stereo.loss import loss_mask, masked_mean, uncertainty_loss

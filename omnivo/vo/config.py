@@ -14,12 +14,13 @@ not exist are a :class:`~omnivo.errors.ConfigError` naming the key::
 from __future__ import annotations
 
 import dataclasses
-import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping
 
-from omnivo.errors import ConfigError
+from omnivo.config import from_dict, load_yaml, merge
+
+__all__ = ["OdometryConfig", "from_dict", "load_config"]
 
 
 @dataclass
@@ -210,74 +211,12 @@ class OdometryConfig:
         return dataclasses.asdict(self)
 
 
-def _coerce(value: Any, typ: Any, where: str) -> Any:
-    if dataclasses.is_dataclass(typ):
-        return from_dict(typ, value, where)
-    if typ is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{where}: expected true/false, got {value!r}")
-        return value
-    if typ in (int, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ConfigError(f"{where}: expected a number, got {value!r}")
-        if typ is int and float(value) != int(value):
-            raise ConfigError(f"{where}: expected an integer, got {value!r}")
-        return typ(value)
-    if typ is dict:
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{where}: expected a mapping, got {value!r}")
-        return dict(value)
-    if typ is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{where}: expected a string, got {value!r}")
-        return value
-    return value
-
-
-def from_dict(cls, data: Mapping[str, Any] | None, where: str = "config"):
-    """Build the dataclass ``cls`` from a (nested) mapping; unknown keys raise ConfigError."""
-    if data is None:
-        return cls()
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{where}: expected a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(data) - names)
-    if unknown:
-        raise ConfigError(f"{where}: unknown key '{unknown[0]}' (known: {', '.join(sorted(names))})")
-    return cls(**{k: _coerce(v, hints[k], f"{where}.{k}") for k, v in data.items()})
-
-
 def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> OdometryConfig:
     """Read an :class:`OdometryConfig` from a YAML file (``None`` = defaults).
 
     ``overrides`` is a nested mapping merged over the file's content (e.g. ``{"stereo": "gt"}``).
     Raises ConfigError for an unreadable file, invalid YAML, an unknown key or a wrong type.
     """
-    import yaml
-
-    data: dict[str, Any] = {}
-    if path is not None:
-        p = Path(path)
-        try:
-            text = p.read_text()
-        except OSError as e:
-            raise ConfigError(f"{p}: cannot read config ({e.strerror or e})") from None
-        try:
-            data = yaml.safe_load(text) or {}
-        except yaml.YAMLError as e:
-            raise ConfigError(f"{p}: invalid YAML ({str(e).splitlines()[0]})") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"{p}: expected a mapping at the top level")
-        where = str(p)
-    else:
-        where = "config"
-    merged = _merge(data, dict(overrides or {}))
-    return from_dict(OdometryConfig, merged, where)
-
-
-def _merge(base: dict, over: Mapping) -> dict:
-    out = dict(base)
-    for k, v in over.items():
-        out[k] = _merge(out[k], v) if isinstance(v, Mapping) and isinstance(out.get(k), dict) else v
-    return out
+    data = load_yaml(path) if path is not None else {}
+    where = str(path) if path is not None else "config"
+    return from_dict(OdometryConfig, merge(data, overrides), where)

@@ -136,7 +136,7 @@ class TestTrainCommand:
         assert "stage is 'normal' but --stage disparity" in capsys.readouterr().err
         (tmp_path / "cfg.yaml").write_text("stage: disparity\n")
         assert main(["train", "--stage", "disparity", "--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path)]) == 2
-        assert "stage 'disparity' is not available" in capsys.readouterr().err
+        assert "stage 2 needs the trained normal prior" in capsys.readouterr().err  # none is bundled yet
         (tmp_path / "cfg.yaml").write_text("stage: normal\ntrain: {step: 3}\n")
         assert main(["train", "--stage", "normal", "--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path)]) == 2
         assert "unknown key 'step'" in capsys.readouterr().err

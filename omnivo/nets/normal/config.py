@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal, Mapping
 
 from omnivo.errors import ConfigError
-from omnivo.nets.configs import from_dict, merge, to_dict
+from omnivo.config import from_dict, merge, to_dict
 
 from .cross_attention import CrossAttentionConfig
 from .decoder import DecoderConfig

@@ -19,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from typing import Any, Mapping
 
 from omnivo.errors import ConfigError
-from omnivo.nets.configs import from_dict, merge, to_dict
+from omnivo.config import from_dict, merge, to_dict
 from omnivo.nets.normal.config import config_dict as normal_config_dict
 from omnivo.nets.normal.config import normal_config
 

@@ -1,12 +1,12 @@
-"""Typed dataclass configs for the networks and their training: mapping ↔ dataclass, YAML files.
+"""Typed dataclass configs: mapping ↔ dataclass, YAML files (shared by vo, nets and train).
 
-Every network component has its own dataclass config with documented defaults; a preset is a
-nested mapping of overrides.  Unknown keys and wrong types raise
+Every component has its own dataclass config with documented defaults; a preset or a YAML file is
+a nested mapping of overrides.  Unknown keys and wrong types raise
 :class:`~omnivo.errors.ConfigError` naming the key path (``model.vit.dim``).
 
 Supported field types: ``bool``, ``int``, ``float``, ``str``, ``Literal[...]``, ``X | None``,
-``tuple[T, ...]`` / ``list[T]`` of those, ``dict[str, Any]`` (kept as is, for sections that
-another config validates) and nested dataclasses.
+``tuple[T, ...]`` / ``list[T]`` of those, ``dict`` / ``dict[str, Any]`` (kept as is, for sections
+that another config validates) and nested dataclasses.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ def _coerce(value: Any, typ: Any, where: str) -> Any:
         if value not in args:
             raise ConfigError(f"{where}: expected one of {list(args)}, got {value!r}")
         return value
-    if origin is dict:
+    if typ is dict or origin is dict:
         if not isinstance(value, Mapping):
             raise ConfigError(f"{where}: expected a mapping, got {value!r}")
         return dict(value)
