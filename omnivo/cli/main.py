@@ -9,7 +9,10 @@ import sys
 from omnivo import __version__
 from omnivo.errors import OmnivoError
 
-COMMANDS: tuple[str, ...] = ("info", "run", "eval", "eval_map", "stereo", "eval_stereo", "synth", "train", "normals", "eval_normals", "demo")
+COMMANDS: tuple[str, ...] = (
+    "demo", "run", "eval", "eval_map", "info", "stereo", "eval_stereo", "synth",
+    "normals", "eval_normals", "train",
+)
 """Subcommand modules under omnivo.cli, in the order ``omnivo --help`` lists them."""
 
 EXIT_ERROR = 2
