@@ -47,6 +47,8 @@ RESULTS=${RESULTS:-results}
 SIZE=512x256
 export OMP_WAIT_POLICY=PASSIVE  # idle OpenMP threads sleep: much faster on a small shared CPU
 omnivo() { "$PY" -m omnivo.cli.main "$@"; }
+# shellcheck source=tools/training_data.sh
+. tools/training_data.sh
 
 if [ ! -f "$PRIOR" ]; then
     echo "train_hos_tiny: the normal prior $PRIOR is missing; train it first (tools/train_normal_tiny.sh)" >&2
@@ -54,20 +56,7 @@ if [ ! -f "$PRIOR" ]; then
 fi
 
 # -- 1. data (the stage-1 recipe's commands and seeds) ------------------------------------------------
-COMMANDS="omnivo synth pairs train_pairs --count $TRAIN_PAIRS --size $SIZE --layout mixed --seed 1000"
-[ -f "$DATA/train_pairs/pairs.json" ] || omnivo synth pairs "$DATA/train_pairs" --count "$TRAIN_PAIRS" \
-    --size $SIZE --layout mixed --seed 1000 --workers "$SYNTH_WORKERS" --overwrite
-LAYOUTS=(indoor outdoor)
-for ((i = 0; i < SEQUENCES; i++)); do
-    layout=${LAYOUTS[$((i % 2))]}
-    seed=$((2000 + i))
-    COMMANDS="$COMMANDS; omnivo synth sequence train_sequences/seq$i --frames $SEQ_FRAMES --size $SIZE --layout $layout --seed $seed"
-    [ -f "$DATA/train_sequences/seq$i/calib.yaml" ] || omnivo synth sequence "$DATA/train_sequences/seq$i" \
-        --frames "$SEQ_FRAMES" --size $SIZE --layout "$layout" --seed "$seed" --workers "$SYNTH_WORKERS" --overwrite
-done
-COMMANDS="$COMMANDS; held out: omnivo synth pairs val_pairs --count $VAL_PAIRS --size $SIZE --layout mixed --seed 9000"
-[ -f "$DATA/val_pairs/pairs.json" ] || omnivo synth pairs "$DATA/val_pairs" --count "$VAL_PAIRS" \
-    --size $SIZE --layout mixed --seed 9000 --workers "$SYNTH_WORKERS" --overwrite
+make_training_data
 [ -f "$DATA/bench_1024/pairs.json" ] || omnivo synth pairs "$DATA/bench_1024" --count "$BENCH_PAIRS" \
     --size 1024x512 --layout mixed --seed 9100 --workers "$SYNTH_WORKERS" --overwrite
 TRAIN_SET=(--set "data.train=[$DATA/train_pairs, $DATA/train_sequences]" --set "data.val=[$DATA/val_pairs]")
