@@ -21,13 +21,12 @@ from torch import nn
 from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import load_state_strict, load_weights
 from omnivo.config import from_dict
-from omnivo.nets.stereo.config import HOmniStereoConfig, config_dict, stereo_config
+from omnivo.nets.stereo.config import HOmniStereoConfig, stereo_config
 from omnivo.nets.stereo.inference import STAGE_DISPARITY, STAGE_UNCERTAINTY
 from omnivo.nets.stereo.loss import loss_mask, masked_mean, uncertainty_loss
 from omnivo.nets.stereo.model import HOmniStereo
 
-from .disparity_stage import evaluate_batches, freeze, unwrap
-from .stereo_data import build_stereo_datasets
+from .disparity_stage import DisparityStage, evaluate_batches, freeze, unwrap
 
 
 @dataclass
@@ -44,8 +43,11 @@ class UncertaintyModelConfig:
     stage2_checkpoint: Path
 
 
-class UncertaintyStage:
-    """The :class:`omnivo.train.stages.Stage` of the uncertainty branch (stage 3)."""
+class UncertaintyStage(DisparityStage):
+    """The :class:`omnivo.train.stages.Stage` of the uncertainty branch (stage 3).
+
+    Same network, data and trainable-parameter rule as stage 2; its own config, freezing and loss.
+    """
 
     name = STAGE_UNCERTAINTY
 
@@ -57,9 +59,6 @@ class UncertaintyStage:
         payload = load_weights(path, STAGE_DISPARITY)
         return UncertaintyModelConfig(stereo_config(payload["model_config"], f"{path}: model_config"), path)
 
-    def model_config_dict(self, cfg: UncertaintyModelConfig) -> dict[str, Any]:
-        return config_dict(cfg.net)
-
     def build_model(self, cfg: UncertaintyModelConfig) -> nn.Module:
         model = HOmniStereo(cfg.net)
         load_state_strict(model, load_weights(cfg.stage2_checkpoint, STAGE_DISPARITY)["model"], cfg.stage2_checkpoint)
@@ -67,12 +66,6 @@ class UncertaintyStage:
         for p in model.uncertainty.parameters():
             p.requires_grad_(True)
         return model
-
-    def build_datasets(self, section: Mapping[str, Any], seed: int, where: str):
-        return build_stereo_datasets(section, seed, where)
-
-    def trainable_parameters(self, model: nn.Module):
-        return [p for p in model.parameters() if p.requires_grad]
 
     def loss(self, model: nn.Module, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         out = model(batch["top"], batch["bottom"], batch["lonlat"], uncertainty=True)
