@@ -1,6 +1,6 @@
 """``omnivo eval-stereo PAIRS_DIR --stereo NAME``: stereo accuracy on pairs with ground truth.
 
-Prints a Markdown table (overall and low-texture pixels: MAE, RMSE, BP-1, BP-2, D1, depth
+Prints a Markdown table (all, low-texture and textured pixels: MAE, RMSE, BP-1, BP-2, D1, depth
 MAE/RMSE/AbsRel, coverage, AUSE, sparsification) and the timing, and with ``--out DIR`` writes
 ``stereo_eval.md`` and ``stereo_eval.json`` (summary, per-pair figures, config). Definitions:
 :mod:`omnivo.eval.stereo_metrics`.

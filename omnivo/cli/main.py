@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from omnivo import __version__
@@ -20,6 +21,18 @@ EXIT_ERROR = 2
 
 EXIT_INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT)."""
+
+
+OMP_WAIT_POLICY = ("OMP_WAIT_POLICY", "PASSIVE")
+"""Default for OpenMP idle threads in every command (torch-based ones: ``train``, ``normals``,
+``--stereo hos``): sleep instead of spinning.  On a small shared CPU (2 cores, a DataLoader worker,
+other jobs) spinning threads made a tiny-preset training step 3–6× slower.  A user's value wins."""
+
+
+def set_thread_defaults() -> None:
+    """Apply :data:`OMP_WAIT_POLICY` unless set (only effective before torch starts OpenMP)."""
+    if "torch" not in sys.modules:
+        os.environ.setdefault(*OMP_WAIT_POLICY)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     OmnivoError → one line ``omnivo: error: <message>`` on stderr and status 2, no traceback;
     Ctrl-C → ``omnivo: error: interrupted`` and status 130.
     """
+    set_thread_defaults()
     try:
         parser = build_parser()
         args = parser.parse_args(argv)

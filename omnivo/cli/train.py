@@ -8,16 +8,11 @@ metrics.jsonl and model_card.md/json.
 
 from __future__ import annotations
 
-import os
-import sys
 from typing import Any
 
 from omnivo.errors import ConfigError
 
 STAGE_NAMES = ("normal", "disparity", "uncertainty")
-OMP_WAIT_POLICY = ("OMP_WAIT_POLICY", "PASSIVE")
-"""Default for OpenMP idle threads: sleep instead of spinning.  On a small shared CPU (2 cores,
-a DataLoader worker, other jobs) spinning threads made a tiny-preset step 3–6× slower."""
 
 
 def dotted_overrides(settings: dict[str, Any]) -> dict[str, Any]:
@@ -64,9 +59,6 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from omnivo.cli.stereo import parse_settings
-
-    if "torch" not in sys.modules:  # only effective before OpenMP starts; a user's value wins
-        os.environ.setdefault(*OMP_WAIT_POLICY)
 
     result = train_from_file(args.stage, args.config, args.out, resume=args.resume,
                              settings=parse_settings(args.set), stop_at=args.stop_at, progress=not args.quiet)

@@ -1,7 +1,8 @@
 """Evaluate a stereo backend on pairs with ground truth: per-pair figures, summary, Markdown + JSON.
 
 The figures are those of :mod:`omnivo.eval.stereo_metrics` (each image weighted equally), over all
-GT pixels and over the low-texture pixels of the bottom image (:func:`stereo_metrics.low_texture_mask`),
+GT pixels, over the low-texture pixels of the bottom image (:func:`stereo_metrics.low_texture_mask`)
+and over the others (``textured``),
 plus the matcher's run time per pair (wall clock of ``matcher(top, bottom, calib)``; the first call,
 which builds the lookup tables, is timed too but reported separately).
 """
@@ -19,8 +20,8 @@ import numpy as np
 
 from omnivo.eval import stereo_metrics as sm
 
-SUBSETS = ("all", "low_texture")
-"""Pixel subsets reported: every GT pixel, and the low-texture ones."""
+SUBSETS = ("all", "low_texture", "textured")
+"""Pixel subsets reported: every GT pixel, the low-texture ones, and the rest."""
 
 TABLE_COLUMNS = (
     ("MAE px", "mae", 1.0, "{:.3f}"), ("RMSE px", "rmse", 1.0, "{:.3f}"),
@@ -82,7 +83,8 @@ class StereoEvaluation:
 
 def evaluate_pair(result, pair: EvalPair) -> dict[str, dict[str, float]]:
     """Figures of one pair for every subset of :data:`SUBSETS`."""
-    masks = {"all": None, "low_texture": sm.low_texture_mask(pair.bottom)}
+    low = sm.low_texture_mask(pair.bottom)
+    masks = {"all": None, "low_texture": low, "textured": ~low}
     return {name: sm.pair_metrics(result.disparity, result.valid, pair.gt_disparity, depth=result.depth,
                                   gt_depth=pair.gt_depth, uncertainty=result.uncertainty, subset=mask)
             for name, mask in masks.items()}

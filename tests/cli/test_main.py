@@ -56,3 +56,19 @@ def test_cli_import_loads_no_heavy_package():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
+
+
+def _env_after_main(env: dict) -> str:
+    """OMP_WAIT_POLICY seen inside a fresh process after ``main(["--version"])``."""
+    code = ("import os, omnivo.cli.main as m; m.main(['--version']); "
+            "print('policy=' + os.environ.get('OMP_WAIT_POLICY', '<unset>'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env).stdout
+    return out.strip().splitlines()[-1]
+
+
+def test_omp_wait_policy_defaults_to_passive_and_user_value_wins():
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OMP_WAIT_POLICY"}
+    assert _env_after_main(env) == "policy=PASSIVE"
+    assert _env_after_main({**env, "OMP_WAIT_POLICY": "ACTIVE"}) == "policy=ACTIVE"

@@ -134,9 +134,9 @@ class TestTrainCommand:
         (tmp_path / "cfg.yaml").write_text("stage: normal\n")
         assert main(["train", "--stage", "disparity", "--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path)]) == 2
         assert "stage is 'normal' but --stage disparity" in capsys.readouterr().err
-        (tmp_path / "cfg.yaml").write_text("stage: disparity\n")
+        (tmp_path / "cfg.yaml").write_text(f"stage: disparity\nmodel: {{prior_checkpoint: {tmp_path / 'none.pt'}}}\n")
         assert main(["train", "--stage", "disparity", "--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path)]) == 2
-        assert "stage 2 needs the trained normal prior" in capsys.readouterr().err  # none is bundled yet
+        assert "none.pt not found; stage 2 needs the trained normal prior" in capsys.readouterr().err
         (tmp_path / "cfg.yaml").write_text("stage: normal\ntrain: {step: 3}\n")
         assert main(["train", "--stage", "normal", "--config", str(tmp_path / "cfg.yaml"), "--out", str(tmp_path)]) == 2
         assert "unknown key 'step'" in capsys.readouterr().err

@@ -97,3 +97,7 @@ class TestEvalStereoCommand:
         res = json.loads((out / "stereo_eval.json").read_text())
         assert res["summary"]["all"]["images"] == 2 and res["summary"]["all"]["mae"] < 0.5
         assert len(res["per_pair"]) == 2 and (out / "stereo_eval.md").is_file()
+        assert "| textured |" in table
+        for p in res["per_pair"]:  # low_texture and textured split the pixels: MAE(all) lies between
+            maes = [p[s]["mae"] for s in ("low_texture", "textured") if "mae" in p[s]]  # (a subset may be empty)
+            assert maes and min(maes) - 1e-9 <= p["all"]["mae"] <= max(maes) + 1e-9
