@@ -15,14 +15,7 @@ from omnivo.nets.stereo.inference import STAGE_DISPARITY, save_hos_model
 from omnivo.stereo.hos import HosMatcher
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """torch on one thread here: tiny tensors, and busy-waiting OpenMP threads on a shared CPU made
-    these tests several times slower (restored afterwards)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")

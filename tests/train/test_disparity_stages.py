@@ -30,14 +30,7 @@ OVERFIT_RATIO = 0.25
 """The overfit run must bring the loss below this share of its first value."""
 
 
-@pytest.fixture(autouse=True, scope="module")
-def one_torch_thread():
-    """torch on one thread here: tiny tensors, and busy-waiting OpenMP threads on a shared CPU made
-    these tests several times slower (restored afterwards)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
 
 
 @pytest.fixture(scope="module")
