@@ -24,6 +24,7 @@ from torch.utils.data import DataLoader
 
 from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import save_weights, weights_payload
+from omnivo.nets.runtime import flush_denormals
 from omnivo.config import to_dict
 
 from .checkpoint import FINAL, LAST, LoopState, load_training_checkpoint, save_training_checkpoint
@@ -271,6 +272,7 @@ def train(cfg: RunConfig, out_dir: str | Path, *, resume: bool = False, progress
     Raises ConfigError for an invalid config or an impossible resume.
     """
     out = Path(out_dir)
+    flush_denormals()
     ctx = init_distributed(cfg.train.device)
     try:
         if ctx.is_main:

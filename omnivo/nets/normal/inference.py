@@ -18,6 +18,7 @@ from omnivo.errors import InputError
 from omnivo.geometry.erp import ray_grid
 from omnivo.geometry.normals import cam_to_heading_aligned
 from omnivo.nets.checkpoint import load_state_strict, load_weights, save_weights, weights_payload
+from omnivo.nets.runtime import flush_denormals
 
 from .config import config_dict, normal_config
 from .model import NormalEstimator, to_camera_frame
@@ -47,6 +48,7 @@ def load_normal_estimator(path: str | Path | None = None, device: str | torch.de
     checkpoint, invalid config, state dict not matching the config).
     """
     path = resolve_checkpoint(path)
+    flush_denormals()  # trained weights make subnormals: several times slower on a CPU
     payload = load_weights(path, STAGE)
     cfg = normal_config(payload["model_config"], where=f"{path}: model_config")
     model = NormalEstimator(cfg)

@@ -16,6 +16,7 @@ import torch
 
 from omnivo.errors import ConfigError, InputError
 from omnivo.nets.checkpoint import load_state_strict, load_weights, save_weights, weights_payload
+from omnivo.nets.runtime import flush_denormals
 from omnivo.nets.normal.inference import image_to_tensor
 from omnivo.nets.normal.ray_embedding import lonlat_map
 
@@ -66,6 +67,7 @@ def load_hos_model(path: str | Path | None = None, device: str | torch.device = 
     InputError (missing or unreadable file).
     """
     path = resolve_checkpoint(path)
+    flush_denormals()  # trained weights make subnormals: several times slower on a CPU
     model = model_from_payload(load_weights(path, stage), path)
     return model.to(device).eval()
 

@@ -1,0 +1,16 @@
+"""Process-wide numeric settings for running the networks (training and inference)."""
+
+from __future__ import annotations
+
+
+def flush_denormals() -> bool:
+    """Make CPU kernels treat subnormal floats as zero (FTZ/DAZ); returns whether the CPU supports it.
+
+    Trained weights, activations and gradients drift into the subnormal range, which x86 CPUs handle
+    in microcode: a `tiny` normal-estimator training step at 8×128×256 took 3.0 s with the weights of
+    step 500 against 0.85 s with flushing (0.75 s at initialisation), so CPU training slowed down
+    3.5× after a few minutes.  Results change only below ~1e-38.  Accelerators are not affected.
+    """
+    import torch
+
+    return bool(torch.set_flush_denormal(True))
