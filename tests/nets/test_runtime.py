@@ -5,9 +5,9 @@ from omnivo.nets.runtime import flush_denormals
 
 
 def test_flush_denormals_zeroes_subnormal_arithmetic():
-    subnormal = torch.tensor([1e-40], dtype=torch.float32)
     try:
         torch.set_flush_denormal(False)
+        subnormal = torch.tensor([1e-40], dtype=torch.float32)  # made with flushing off
         assert (subnormal * 1.0).item() > 0.0  # a true subnormal without flushing
         if not flush_denormals():
             pytest.skip("this CPU has no flush-to-zero mode")
