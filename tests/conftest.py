@@ -1,5 +1,7 @@
 """Fixtures shared across the test packages."""
 
+import sys
+
 import pytest
 
 
@@ -14,3 +16,14 @@ def one_torch_thread():
     torch.set_num_threads(1)
     yield
     torch.set_num_threads(threads)
+
+
+@pytest.fixture(autouse=True)
+def _no_flush_to_zero_leak():
+    """Loading or training a network switches on flush-to-zero for the process
+    (``omnivo.nets.runtime.flush_denormals``); switch it off after each test, so tests that need
+    IEEE subnormals (hypothesis checks for them) do not depend on the order they run in."""
+    yield
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.set_flush_denormal(False)

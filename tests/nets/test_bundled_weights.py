@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from omnivo.eval.normal_metrics import normal_metrics
+from omnivo.io.calib import Calib
 from omnivo.synth.pairs import PairsConfig, render_scene_pairs
 from omnivo.synth.render import RenderConfig
 
@@ -23,6 +24,9 @@ two pairs 27.5° and 34.4°, an untrained network 55–62°)."""
 NORMAL_MAX_SHARE_OF_CONSTANT = 0.65
 """… and at most this share of the error of a constant guess, the pair's mean GT heading-aligned normal
 (62–70° here; the trained network 0.39–0.55 of it, an untrained one 0.78–0.99)."""
+HOS_MAX_SHARE_OF_ZERO = 0.45
+"""Bundled hos disparity MAE at most this share of the zero-disparity guess's (the mean |d_gt|): the
+trained `tiny` gives 0.31 and 0.26 on these pairs (sgbm 0.20 and 0.19), an untrained one 5.6 and 2.3."""
 
 
 @pytest.fixture(scope="module")
@@ -45,3 +49,17 @@ class TestBundledNormalEstimator:
             constant = np.broadcast_to((mean_gt / np.linalg.norm(mean_gt)).astype(np.float32), gt.shape)
             base = normal_metrics(np.ascontiguousarray(constant), gt, valid).mean_deg
             assert err < NORMAL_MAX_MEAN_DEG and err < NORMAL_MAX_SHARE_OF_CONSTANT * base, (err, base)
+
+
+class TestBundledHos:
+    def test_beats_zero_disparity(self, pairs):
+        import omnivo.stereo as stereo
+
+        matcher = stereo.load("hos")  # the bundled default checkpoint
+        for s in pairs:
+            r = matcher(s.top, s.bottom, Calib(baseline=float(s.meta["baseline"])))
+            gt = np.where(s.valid, s.disparity, 0.0)
+            ok = gt > 0
+            mae = np.abs(np.where(r.valid, r.disparity, 0.0) - gt)[ok].mean()
+            assert mae < HOS_MAX_SHARE_OF_ZERO * gt[ok].mean(), (mae, gt[ok].mean())
+            assert np.isfinite(r.uncertainty[r.valid]).all() and (r.uncertainty[r.valid] > 0).all()
