@@ -68,7 +68,7 @@ class TestNormals:
         monkeypatch.setattr(inference, "DEFAULT_CHECKPOINT", tmp_path / "normal_tiny.pt")
         write_rgb(tmp_path / "a.png", np.zeros((H, W, 3), np.uint8))
         assert main(["normals", str(tmp_path / "a.png"), "--out", str(tmp_path / "o")]) == 2
-        assert "no trained normal checkpoint is bundled yet" in capsys.readouterr().err
+        assert "normal_tiny.pt is missing; pass --checkpoint FILE" in capsys.readouterr().err
 
     def test_checkpoint_not_matching_config(self, checkpoint, tmp_path, capsys):
         state = torch.load(checkpoint, weights_only=True)["model"]

@@ -67,7 +67,7 @@ class TestWeightsFiles:
 
     def test_no_bundled_checkpoint_says_so(self, monkeypatch, tmp_path):
         monkeypatch.setattr(inference, "DEFAULT_CHECKPOINT", tmp_path / "normal_tiny.pt")
-        with pytest.raises(InputError, match="no trained normal checkpoint is bundled yet"):
+        with pytest.raises(InputError, match="the bundled normal checkpoint .*normal_tiny.pt is missing"):
             resolve_checkpoint(None)
 
 

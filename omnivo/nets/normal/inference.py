@@ -32,11 +32,11 @@ UINT8_MAX = 255.0
 
 
 def resolve_checkpoint(path: str | Path | None) -> Path:
-    """``path`` or, when None, the bundled checkpoint; InputError when none is bundled yet."""
+    """``path`` or, when None, the bundled checkpoint; InputError when the bundled file is missing."""
     if path is not None:
         return Path(path)
     if not DEFAULT_CHECKPOINT.is_file():
-        raise InputError(f"no trained normal checkpoint is bundled yet ({DEFAULT_CHECKPOINT} is missing); "
+        raise InputError(f"the bundled normal checkpoint {DEFAULT_CHECKPOINT} is missing; "
                          "pass --checkpoint FILE, or train one with tools/train_normal_tiny.sh")
     return DEFAULT_CHECKPOINT
 
