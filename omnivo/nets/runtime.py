@@ -17,3 +17,27 @@ def flush_denormals() -> bool:
     import torch
 
     return bool(torch.set_flush_denormal(True))
+
+
+AUTO_DEVICE = "auto"
+"""Device spec for "the accelerator torch finds, else the CPU"."""
+
+
+def resolve_device(spec: str, where: str, local_rank: int | None = None):
+    """``auto`` → the accelerator torch finds (with ``local_rank``: that process's one of them), else
+    the CPU; any other string as a torch device.  ConfigError naming ``where`` when it is none."""
+    import torch
+
+    from omnivo.errors import ConfigError
+
+    if spec == AUTO_DEVICE:
+        if not torch.accelerator.is_available():
+            return torch.device("cpu")
+        kind = torch.accelerator.current_accelerator().type
+        if local_rank is None:
+            return torch.device(kind)
+        return torch.device(kind, local_rank % torch.accelerator.device_count())
+    try:
+        return torch.device(spec)
+    except (RuntimeError, ValueError):
+        raise ConfigError(f"{where}: {spec!r} is not a torch device") from None

@@ -22,10 +22,9 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import ConfigError
+from ..nets.runtime import AUTO_DEVICE, resolve_device as nets_resolve_device
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
 
-AUTO_DEVICE = "auto"
 
 
 @dataclass(frozen=True)
@@ -46,16 +45,7 @@ class HosConfig:
 
 def resolve_device(spec: str):
     """``auto`` → the accelerator torch finds, else CPU; other strings as torch devices (ConfigError if not)."""
-    import torch
-
-    if spec == AUTO_DEVICE:
-        if torch.accelerator.is_available():
-            return torch.device(torch.accelerator.current_accelerator().type)
-        return torch.device("cpu")
-    try:
-        return torch.device(spec)
-    except (RuntimeError, ValueError):
-        raise ConfigError(f"hos config 'device': {spec!r} is not a torch device") from None
+    return nets_resolve_device(spec, "hos config 'device'")
 
 
 @register("hos")

@@ -13,9 +13,9 @@ from dataclasses import dataclass
 import torch
 import torch.distributed as dist
 
-from omnivo.errors import ConfigError
+from omnivo.nets.runtime import AUTO_DEVICE, resolve_device as nets_resolve_device
 
-AUTO = "auto"
+AUTO = AUTO_DEVICE
 ENV_WORLD_SIZE = "WORLD_SIZE"
 ENV_RANK = "RANK"
 ENV_LOCAL_RANK = "LOCAL_RANK"
@@ -41,15 +41,7 @@ class DistContext:
 
 def resolve_device(spec: str, local_rank: int = 0) -> torch.device:
     """``auto`` → the accelerator torch finds (one per local rank), else CPU; other strings as given."""
-    if spec != AUTO:
-        try:
-            return torch.device(spec)
-        except (RuntimeError, ValueError):
-            raise ConfigError(f"train.device: {spec!r} is not a torch device") from None
-    if torch.accelerator.is_available():
-        acc = torch.accelerator.current_accelerator()
-        return torch.device(acc.type, local_rank % torch.accelerator.device_count())
-    return torch.device("cpu")
+    return nets_resolve_device(spec, "train.device", local_rank)
 
 
 def init_distributed(device_spec: str = AUTO) -> DistContext:
