@@ -36,14 +36,11 @@ def _checkpoint(variant: str, given: str | None, args) -> Path:
     if given:
         return Path(given)
     from omnivo.cli.stereo import parse_settings
-    from omnivo.cli.train import dotted_overrides
-    from omnivo.config import merge
-    from omnivo.train.config import load_run_config
-    from omnivo.train.trainer import train
+    from omnivo.cli.train import train_from_file
 
-    over = merge(dotted_overrides(parse_settings(args.set)), {"model": {"use_prior": VARIANTS[variant][1]}})
-    cfg = load_run_config(args.config, over)
-    return train(cfg, Path(args.runs) / variant, resume=args.resume, where=args.config).weights
+    settings = {**parse_settings(args.set), "model.use_prior": VARIANTS[variant][1]}
+    return train_from_file("disparity", args.config, Path(args.runs) / variant, resume=args.resume,
+                           settings=settings).weights
 
 
 def check_same_network(paths: dict[str, Path]) -> None:
