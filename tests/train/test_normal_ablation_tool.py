@@ -53,3 +53,25 @@ def test_refuses_different_networks_or_swapped_variants(tool, tmp_path, capsys):
     assert "different networks" in capsys.readouterr().err
     assert tool.main(base + ["--ha-checkpoint", str(ha), "--cam-checkpoint", str(ha)]) == 2
     assert "given as the 'camera' variant" in capsys.readouterr().err
+
+
+def test_trains_missing_variants_with_their_target_frame(tool, tmp_path):
+    import yaml
+
+    from omnivo.nets.checkpoint import load_weights
+
+    train = write_box_pairs(tmp_path / "train", 4, H, W, seed=1)
+    val = write_box_pairs(tmp_path / "val", 1, H, W, seed=2)
+    cfg = {"stage": "normal", "model": MICRO,
+           "data": {"train": [str(train)], "val": [str(val)], "eval_size": [W, H],
+                    "augment": {"resize_height": [32, 32], "crop": [32, 32]}},
+           "train": {"steps": 2, "batch_size": 2, "num_workers": 0, "checkpoint_every": 0}}
+    (tmp_path / "cfg.yaml").write_text(yaml.safe_dump(cfg))
+    args = ["--config", str(tmp_path / "cfg.yaml"), "--val", str(val), "--runs", str(tmp_path / "runs"),
+            "--set", "train.steps=1", "--size", str(W), str(H), "--out", str(tmp_path / "abl")]
+    assert tool.main(args) == 0
+    for variant in ("heading_aligned", "camera"):
+        payload = load_weights(tmp_path / "runs" / variant / "final.pt", "normal")
+        assert payload["model_config"]["output_frame"] == variant
+        assert payload["meta"]["steps"] == 1  # the --set override reached both runs
+    assert len(json.loads((tmp_path / "abl.json").read_text())["rows"]) == 4
