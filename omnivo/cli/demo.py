@@ -7,7 +7,7 @@ No arguments needed::
 
 It runs the same library function as ``omnivo run`` (default stereo backend, default config), so
 the out folder holds the run's outputs (trajectory.tum, frames.jsonl, map, run.json); with ground
-truth it adds ``report/`` (metrics.json, PNG figures, report.md from ``omnivo.eval.report``) and
+truth it adds ``report/`` (metrics.json, PNG figures, report.md from ``omnivo.viz.report``) and
 prints RTE / RRE / ATE, the frame rate and where the files are.
 """
 
@@ -36,7 +36,7 @@ class DemoResult:
     summary: the :class:`~omnivo.vo.run.RunSummary` of the odometry run (frames, fps, files);
     metrics: the :class:`~omnivo.eval.trajectory.TrajectoryMetrics` of ``report``, None without
     ground truth or when the evaluation is impossible (``evaluation_error`` says why);
-    report: the :class:`~omnivo.eval.report.EvalReport`; rrd: the file of ``--rerun save:…``.
+    report: the :class:`~omnivo.viz.report.EvalReport`; rrd: the file of ``--rerun save:…``.
     """
 
     sequence: Path
@@ -77,7 +77,7 @@ def _run_odometry(sequence: Path, out: Path, max_frames: int | None, viewer):
 def _evaluate(sequence: Path, out: Path) -> tuple[Any, Any, str | None]:
     """``omnivo eval GT EST --out OUT/report`` on the run's trajectory → (metrics, report, error)."""
     from omnivo.eval.files import evaluate_files
-    from omnivo.eval.report import write_report
+    from omnivo.viz.report import write_report
     from omnivo.io.sequence import GROUNDTRUTH_FILE
     from omnivo.vo.run import TRAJECTORY_TUM
 

@@ -36,7 +36,7 @@ def register(subparsers) -> None:
 
 def run(args) -> int:
     from omnivo.eval.files import evaluate_files
-    from omnivo.eval.report import describe_settings, format_metrics_table, write_report
+    from omnivo.viz.report import describe_settings, format_metrics_table, write_report
 
     metrics = evaluate_files(
         args.gt, args.est, fmt=args.format, delta=args.delta, delta_unit=args.delta_unit,

@@ -1,7 +1,7 @@
 """omnivo.eval: evaluation against ground truth.
 
 Trajectories: :func:`evaluate` (RTE, RRE, ATE equal to evo's CLI figures) → :class:`TrajectoryMetrics`;
-``omnivo.eval.files.evaluate_files`` for files, ``omnivo.eval.report.write_report`` for a report folder,
+``omnivo.eval.files.evaluate_files`` for files, ``omnivo.viz.report.write_report`` for a report folder (metrics, PNG figures, Markdown),
 ``omnivo.eval.batch`` for tables of many runs.
 """
 

@@ -1,7 +1,7 @@
 """Trajectory-evaluation figures as PNG files (matplotlib, Agg: no display needed).
 
 Every figure is ``FIGURE_SIZE_IN`` at ``DPI``, i.e. ``FIGURE_SIZE_PX`` pixels.  Inputs are plain
-arrays, so any caller can plot; ``omnivo.eval.report`` draws them for ``omnivo eval --out``.
+arrays, so any caller can plot; ``omnivo.viz.report`` draws them for ``omnivo eval --out``.
 
 World vertical: the camera frame is x right, y DOWN, z forward, and the estimated world is the first
 camera frame, so by default the ground plane is x–z and up is −y (``vertical="y-down"``).  Name the

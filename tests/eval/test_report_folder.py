@@ -1,4 +1,4 @@
-"""omnivo.eval.report: the report folder (metrics.json, figures, report.md) and the metrics table."""
+"""omnivo.viz.report: the report folder (metrics.json, figures, report.md) and the metrics table."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from eval_synthetic import timed, untimed, wavy_poses, with_step_error
-from omnivo.eval.report import FIGURES, format_metrics_table, write_report
+from omnivo.viz.report import FIGURES, format_metrics_table, write_report
 from omnivo.eval.trajectory import evaluate
 from omnivo.geometry.poses import exp_so3, make_pose
 
