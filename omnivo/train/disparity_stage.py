@@ -28,7 +28,7 @@ from omnivo.errors import ConfigError
 from omnivo.eval.stereo_metrics import aggregate, low_texture_mask, pair_metrics
 from omnivo.nets.checkpoint import load_state_strict, load_weights
 from omnivo.nets.normal.config import config_dict as normal_config_dict
-from omnivo.nets.normal.config import normal_config
+from omnivo.nets.normal.config import normal_config, stored_normal_config
 from omnivo.nets.normal.inference import DEFAULT_CHECKPOINT as NORMAL_CHECKPOINT
 from omnivo.nets.normal.inference import STAGE as NORMAL_STAGE
 from omnivo.nets.stereo.config import HOmniStereoConfig, config_dict, stereo_config
@@ -113,7 +113,7 @@ def training_figures(disparity: torch.Tensor, gt: torch.Tensor, mask: torch.Tens
 def prior_section(given: Mapping[str, Any] | None, path: Path, where: str) -> dict[str, Any]:
     """The prior config of the checkpoint ``path``; ConfigError if an explicitly given one differs."""
     payload = load_weights(path, NORMAL_STAGE)
-    prior = normal_config_dict(normal_config(payload["model_config"], f"{path}: model_config"))
+    prior = normal_config_dict(stored_normal_config(payload["model_config"], f"{path}: model_config"))
     if given is not None and normal_config(given, f"{where}.prior") != normal_config(prior):
         raise ConfigError(f"{where}.prior: differs from the config of {PRIOR_KEY} {path} "
                           "(the prior's config comes from its checkpoint; drop model.prior)")

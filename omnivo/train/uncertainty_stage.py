@@ -21,7 +21,7 @@ from torch import nn
 from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import load_state_strict, load_weights
 from omnivo.config import from_dict
-from omnivo.nets.stereo.config import HOmniStereoConfig, stereo_config
+from omnivo.nets.stereo.config import HOmniStereoConfig, stored_stereo_config
 from omnivo.nets.stereo.inference import STAGE_DISPARITY, STAGE_UNCERTAINTY
 from omnivo.nets.stereo.loss import loss_mask, masked_mean, uncertainty_loss
 from omnivo.nets.stereo.model import HOmniStereo
@@ -57,7 +57,7 @@ class UncertaintyStage(DisparityStage):
             raise ConfigError(f"{where}.stage2_checkpoint: required (the final.pt of 'omnivo train --stage disparity')")
         path = Path(s.stage2_checkpoint)
         payload = load_weights(path, STAGE_DISPARITY)
-        return UncertaintyModelConfig(stereo_config(payload["model_config"], f"{path}: model_config"), path)
+        return UncertaintyModelConfig(stored_stereo_config(payload["model_config"], f"{path}: model_config"), path)
 
     def build_model(self, cfg: UncertaintyModelConfig) -> nn.Module:
         model = HOmniStereo(cfg.net)

@@ -46,6 +46,20 @@ class TestWeightsFiles:
         with pytest.raises(ConfigError, match="does not match the model config.*shape: head"):
             load_normal_estimator(path)
 
+    def test_file_from_before_the_stem_loads_as_plain_patches(self, tmp_path):
+        """Configs stored before ``stem`` existed lack the key: those models had the patch projection."""
+        torch.manual_seed(1)
+        plain = NormalEstimator(normal_config({**MICRO, "stem": {"channels": []}})).eval()
+        old_cfg = config_dict(plain.cfg)
+        del old_cfg["stem"]
+        path = save_weights(tmp_path / "old.pt", weights_payload("normal", old_cfg, plain.state_dict()))
+        loaded = load_normal_estimator(path)
+        assert loaded.stem is None and loaded.cfg.stem.channels == ()
+        img, ll = torch.rand(1, 3, 32, 64), lonlat_map(32, 64)[None]
+        with torch.no_grad():
+            assert torch.equal(plain(img, ll).normals_ha, loaded(img, ll).normals_ha)
+        assert normal_config(old_cfg).stem.channels == (16, 32, 64, 128)  # a user's section: today's default
+
     def test_unknown_config_key_is_a_config_error(self, model, tmp_path):
         cfg = {**config_dict(model.cfg), "wings": 2}
         path = save_weights(tmp_path / "bad.pt", weights_payload("normal", cfg, model.state_dict()))

@@ -9,6 +9,7 @@ from omnivo.nets.normal.cross_attention import CrossAttentionConfig, RayCrossAtt
 from omnivo.nets.normal.decoder import DecoderConfig, FPNDecoder
 from omnivo.nets.normal.head import HeadConfig, NormalHead
 from omnivo.nets.normal.ray_embedding import RayEmbedding, RayEmbeddingConfig, lonlat_map
+from omnivo.nets.normal.stem import ConvStem, StemConfig
 from omnivo.nets.normal.vit import RotaryEmbedding2D, ViT, ViTConfig, apply_rope
 
 torch.manual_seed(0)
@@ -46,6 +47,41 @@ class TestViT:
         y = apply_rope(x, rope(2, 3, torch.device("cpu")))
         assert torch.allclose(x.norm(dim=-1), y.norm(dim=-1), atol=1e-5)
         assert torch.allclose(x[..., 0, :], y[..., 0, :])  # position (0, 0) is not rotated
+
+
+class TestConvStem:
+    def test_tokens_and_detail_maps(self):
+        stem = ConvStem(16, 32, StemConfig(channels=(4, 8, 8, 16)))
+        tokens, maps = stem(torch.rand(2, 3, 32, 80))
+        assert tokens.shape == (2, 2 * 5, 32)
+        assert stem.strides == {2: 4, 4: 8, 8: 8, 16: 16}
+        assert {s: tuple(m.shape) for s, m in maps.items()} == {
+            2: (2, 4, 16, 40), 4: (2, 8, 8, 20), 8: (2, 8, 4, 10), 16: (2, 16, 2, 5)}
+
+    def test_tokens_feed_the_vit(self):
+        stem = ConvStem(16, 32, StemConfig(channels=(4, 8, 8, 16)))
+        vit = ViT(ViTConfig(dim=32, depth=2, heads=2, feature_blocks=(0, 1)), patch_embed=False)
+        assert vit.patch_embed is None
+        feats = vit.encode(stem(torch.rand(1, 3, 32, 48))[0], (2, 3))
+        assert [f.shape for f in feats] == [(1, 6, 32)] * 2
+        with pytest.raises(RuntimeError, match="without a patch embedding"):
+            vit(torch.rand(1, 3, 32, 48))
+
+    def test_tokens_are_local(self):
+        """A token sees its patch and a border (receptive field 91 px: 37 px each side), not the far side."""
+        stem = ConvStem(16, 8, StemConfig(channels=(4, 4, 4, 4)))
+        img = torch.rand(1, 3, 32, 128)
+        changed = img.clone()
+        changed[..., 96:] = 0.0  # patches 6 and 7 of each row
+        with torch.no_grad():
+            a, b = stem(img)[0], stem(changed)[0]
+        diff = (a - b).abs().amax(-1).view(2, 8)
+        assert torch.all(diff[:, :3] == 0) and torch.all(diff[:, 6:] > 0)
+
+    @pytest.mark.parametrize("channels", [(), (4, 8, 8), (4, 8, 8, 8, 8)])
+    def test_stage_count_must_match_patch_size(self, channels):
+        with pytest.raises(ValueError, match="stem.channels"):
+            ConvStem(16, 32, StemConfig(channels=channels))
 
 
 class TestRayEmbedding:
@@ -135,6 +171,27 @@ class TestDecoder:
             FPNDecoder(32, 16, DecoderConfig((8, 8), (2.0, 1.0), 8, 16))
         with pytest.raises(ValueError, match="decrease"):
             FPNDecoder(32, 16, DecoderConfig((8, 8), (1.0, 2.0), 8, 2))
+
+
+class TestDecoderDetail:
+    def test_detail_maps_reach_the_latent_at_their_stride(self):
+        dec = FPNDecoder(32, 16, DecoderConfig(level_channels=(8, 16), scales=(4.0, 2.0),
+                                                fusion_channels=8, out_stride=2),
+                         detail_channels={2: 4, 4: 6, 8: 6, 16: 5})
+        assert set(dec.detail) == {"2", "4", "8"}  # no level or stage at stride 16
+        feats = [torch.rand(1, 32, 2, 4) for _ in range(2)]
+        dec.requires_grad_(False)
+        detail = {s: torch.rand(1, c, 32 // s, 64 // s) for s, c in {2: 4, 4: 6, 8: 6}.items()}
+        base = dec(feats, (32, 64), detail)
+        assert base.shape == (1, dec.out_channels, 16, 32)
+        for stride in detail:
+            poked = {**detail, stride: torch.zeros_like(detail[stride])}
+            assert not torch.allclose(dec(feats, (32, 64), poked), base), stride
+        # the stride-2 map is added after the last stage: a change at one pixel stays at that pixel
+        poked = {**detail, 2: detail[2].clone()}
+        poked[2][..., 5, 7] += 1.0
+        change = (dec(feats, (32, 64), poked) - base).abs().sum(1)[0]
+        assert change[5, 7] > 0 and change.sum() == pytest.approx(float(change[5, 7]))
 
 
 class TestHead:

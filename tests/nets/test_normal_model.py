@@ -24,6 +24,7 @@ class TestConfig:
         tiny, paper = normal_config({"preset": "tiny"}), normal_config({"preset": "paper"})
         assert (paper.vit.dim, paper.vit.depth, paper.vit.heads) == (1024, 24, 16)
         assert paper.decoder.out_stride == 1
+        assert paper.stem.channels == () and len(tiny.stem.channels) == 4  # plain patches vs conv stem
         assert tiny.vit.dim < paper.vit.dim
         assert normal_config(None) == tiny
 
@@ -67,6 +68,7 @@ class TestNormalEstimator:
         with torch.inference_mode():
             out = model(img, ll)
         assert 300e6 < n_params < 450e6  # ViT-L (≈ 304 M) + ray cross-attention + DPT-L-like decoder
+        assert model.stem is None and model.backbone.patch_embed is not None
         assert out.normals_ha.shape == (1, 3, 32, 64) and out.latent.shape[-2:] == (32, 64)
         assert torch.isfinite(out.normals_ha).all()
         assert torch.allclose(out.normals_ha.norm(dim=1), torch.ones(1, 32, 64), atol=1e-4)

@@ -22,6 +22,7 @@ from .cross_attention import CrossAttentionConfig
 from .decoder import DecoderConfig
 from .head import HeadConfig
 from .ray_embedding import RayEmbeddingConfig
+from .stem import StemConfig
 from .vit import ViTConfig
 
 HEADING_ALIGNED = "heading_aligned"
@@ -34,6 +35,7 @@ class NormalNetConfig:
     """The whole network.  Defaults = the ``tiny`` preset."""
 
     vit: ViTConfig = field(default_factory=ViTConfig)
+    stem: StemConfig = field(default_factory=StemConfig)
     rays: RayEmbeddingConfig = field(default_factory=RayEmbeddingConfig)
     cross: CrossAttentionConfig = field(default_factory=CrossAttentionConfig)
     decoder: DecoderConfig = field(default_factory=DecoderConfig)
@@ -46,8 +48,9 @@ class NormalNetConfig:
 
 PRESETS: dict[str, dict[str, Any]] = {
     "tiny": {},
-    "paper": {  # ViT-L backbone (DINOv2-L sizes), DPT-L-like decoder, full-resolution latent
+    "paper": {  # ViT-L backbone (DINOv2-L sizes, plain patch projection), DPT-L-like decoder, full-resolution latent
         "vit": {"dim": 1024, "depth": 24, "heads": 16, "feature_blocks": [5, 11, 17, 23]},
+        "stem": {"channels": []},
         "rays": {"num_freqs": 16},
         "cross": {"heads": 16, "mlp_ratio": 4.0},
         "decoder": {"level_channels": [256, 512, 1024, 1024], "scales": [4.0, 2.0, 1.0, 0.5],
@@ -74,6 +77,20 @@ def normal_config(section: Mapping[str, Any] | None = None, where: str = "model"
             raise ConfigError(f"{where}.decoder.{key}: needs one value per vit.feature_blocks "
                               f"entry ({n_levels})")
     return cfg
+
+
+STORED_DEFAULTS: dict[str, Any] = {"stem": {"channels": []}}
+"""For keys added to the config after checkpoints were written: the value those models had (the
+convolutional stem came in December 2026; configs stored before have no ``stem`` and plain patches)."""
+
+
+def stored_normal_config(stored: Mapping[str, Any], where: str = "model_config") -> NormalNetConfig:
+    """A config read back from a checkpoint (:func:`config_dict` output) → config.
+
+    Keys the stored dict lacks because it predates them take :data:`STORED_DEFAULTS`, not today's
+    defaults, so older checkpoints keep loading.
+    """
+    return normal_config({**STORED_DEFAULTS, **stored}, where)
 
 
 def config_dict(cfg: NormalNetConfig) -> dict[str, Any]:

@@ -7,12 +7,17 @@
    level's lateral projection, refine with a residual conv unit.
 3. Upsampling stages (bilinear ×2, conv, GELU) with halving channels until the map is at
    ``out_stride`` of the input.  The result is the latent exposed to the stereo network.
+
+Detail maps (the convolutional stem's stages, :mod:`.stem`) are added, through a 1×1 projection,
+to the level or upsampling stage of the same stride: to each level before the top-down fusion,
+to each upsampling stage after its convolution.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Mapping
 
 import torch
 import torch.nn.functional as F
@@ -68,7 +73,9 @@ def _resample(cin: int, cout: int, scale: float) -> nn.Module:
 class FPNDecoder(nn.Module):
     """feature maps (list of (B, dim, gh, gw)) → latent (B, out_channels, H/out_stride, W/out_stride)."""
 
-    def __init__(self, dim: int, patch_size: int, cfg: DecoderConfig | None = None):
+    def __init__(self, dim: int, patch_size: int, cfg: DecoderConfig | None = None,
+                 detail_channels: Mapping[int, int] | None = None):
+        """detail_channels: {stride: channels} of the detail maps :meth:`forward` will be given."""
         super().__init__()
         self.cfg = cfg = cfg or DecoderConfig()
         if len(cfg.level_channels) != len(cfg.scales):
@@ -90,10 +97,27 @@ class FPNDecoder(nn.Module):
             ch = nxt
         self.upsample = nn.ModuleList(stages)
         self.out_channels = ch
+        level_strides = [round(patch_size / sc) for sc in cfg.scales]
+        stage_ch = {}
+        for i, stage in enumerate(stages):
+            stage_ch[round(finest_stride) // UPSAMPLE_FACTOR ** (i + 1)] = stage[0].out_channels
+        targets = {**{s_: cfg.fusion_channels for s_ in level_strides}, **stage_ch}
+        self.detail = nn.ModuleDict({str(s_): nn.Conv2d(c, targets[s_], 1)
+                                     for s_, c in (detail_channels or {}).items() if s_ in targets})
+        self._level_strides = level_strides
 
-    def forward(self, feats: list[torch.Tensor], out_size: tuple[int, int]) -> torch.Tensor:
-        """out_size: (H, W) of the (padded) input image."""
-        levels = [lat(r(f)) for f, r, lat in zip(feats, self.reassemble, self.lateral)]
+    def _add_detail(self, y: torch.Tensor, stride: int, detail: Mapping[int, torch.Tensor]) -> torch.Tensor:
+        key = str(stride)
+        if key not in self.detail or stride not in detail:
+            return y
+        return y + self.detail[key](detail[stride])
+
+    def forward(self, feats: list[torch.Tensor], out_size: tuple[int, int],
+                detail: Mapping[int, torch.Tensor] | None = None) -> torch.Tensor:
+        """out_size: (H, W) of the (padded) input image; detail: {stride: (B, C, H/stride, W/stride)}."""
+        detail = detail or {}
+        levels = [self._add_detail(lat(r(f)), s_, detail)
+                  for f, r, lat, s_ in zip(feats, self.reassemble, self.lateral, self._level_strides)]
         y = self.refine[-1](levels[-1])
         for level, refine in zip(levels[-2::-1], list(self.refine)[-2::-1]):
             y = F.interpolate(y, size=level.shape[-2:], mode="bilinear", align_corners=False)
@@ -103,4 +127,5 @@ class FPNDecoder(nn.Module):
             stride //= UPSAMPLE_FACTOR
             size = (out_size[0] // stride, out_size[1] // stride)
             y = stage(F.interpolate(y, size=size, mode="bilinear", align_corners=False))
+            y = self._add_detail(y, stride, detail)
         return y

@@ -20,7 +20,7 @@ from omnivo.geometry.normals import cam_to_heading_aligned
 from omnivo.nets.checkpoint import load_state_strict, load_weights, save_weights, weights_payload
 from omnivo.nets.runtime import flush_denormals
 
-from .config import config_dict, normal_config
+from .config import config_dict, stored_normal_config
 from .model import NormalEstimator, to_camera_frame
 from .ray_embedding import lonlat_map
 
@@ -50,7 +50,7 @@ def load_normal_estimator(path: str | Path | None = None, device: str | torch.de
     path = resolve_checkpoint(path)
     flush_denormals()  # trained weights make subnormals: several times slower on a CPU
     payload = load_weights(path, STAGE)
-    cfg = normal_config(payload["model_config"], where=f"{path}: model_config")
+    cfg = stored_normal_config(payload["model_config"], where=f"{path}: model_config")
     model = NormalEstimator(cfg)
     load_state_strict(model, payload["model"], path)
     return model.to(device).eval()

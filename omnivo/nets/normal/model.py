@@ -1,5 +1,7 @@
 """The omnidirectional heading-aligned normal estimator (paper, "Omnidirectional Heading-Aligned
 Normal Priors"): ViT features → ray cross-attention → FPN decoder → latent → conv head → normals.
+The tokens come from a convolutional stem (:mod:`.stem`) whose stages also feed the decoder, or,
+with ``stem.channels = ()``, from the plain patch projection.
 
 ``forward(img, lonlat)`` takes each pixel's true (lon, lat), so crops and partial-FoV images
 work; :func:`omnivo.nets.normal.ray_embedding.lonlat_map` makes it.  The latent (the features just
@@ -21,6 +23,7 @@ from .cross_attention import RayCrossAttention
 from .decoder import FPNDecoder
 from .head import NormalHead
 from .ray_embedding import RayEmbedding
+from .stem import ConvStem
 from .vit import ViT, RotaryEmbedding2D
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -66,14 +69,16 @@ class NormalEstimator(nn.Module):
     def __init__(self, cfg: NormalNetConfig | None = None):
         super().__init__()
         self.cfg = cfg = cfg or NormalNetConfig()
-        self.backbone = ViT(cfg.vit)
+        self.stem = ConvStem(cfg.vit.patch_size, cfg.vit.dim, cfg.stem) if cfg.stem.channels else None
+        self.backbone = ViT(cfg.vit, patch_embed=self.stem is None)
         self.ray_embedding = RayEmbedding(cfg.rays)
         self.cross_rope = RotaryEmbedding2D(cfg.vit.dim // cfg.cross.heads, cfg.vit.rope_base) \
             if cfg.cross.rope else None
         self.cross = nn.ModuleList(
             RayCrossAttention(cfg.vit.dim, self.ray_embedding.out_channels, cfg.cross)
             for _ in cfg.vit.feature_blocks)
-        self.decoder = FPNDecoder(cfg.vit.dim, cfg.vit.patch_size, cfg.decoder)
+        self.decoder = FPNDecoder(cfg.vit.dim, cfg.vit.patch_size, cfg.decoder,
+                                  self.stem.strides if self.stem is not None else None)
         self.head = NormalHead(self.decoder.out_channels, cfg.head)
 
     to_camera_frame = staticmethod(to_camera_frame)
@@ -99,11 +104,15 @@ class NormalEstimator(nn.Module):
         lonlat_p = F.pad(lonlat, pad, mode="replicate")
         hp, wp = x.shape[-2:]
         gh, gw = hp // p, wp // p
-        feats = self.backbone(x)
+        if self.stem is not None:
+            tokens, detail = self.stem(x)
+            feats = self.backbone.encode(tokens, (gh, gw))
+        else:
+            feats, detail = self.backbone(x), None
         rays = self.ray_embedding.tokens(lonlat_p, p).to(feats[0].dtype)
         rope = self.cross_rope(gh, gw, x.device) if self.cross_rope is not None else None
         maps = [ca(f, rays, rope).transpose(1, 2).reshape(b, -1, gh, gw) for f, ca in zip(feats, self.cross)]
-        latent = self.decoder(maps, (hp, wp))
+        latent = self.decoder(maps, (hp, wp), detail)
         normals = self.head(latent, (hp, wp))[..., :h, :w]
         s = self.latent_stride
         latent = latent[..., : -(-h // s), : -(-w // s)]

@@ -146,7 +146,8 @@ class ViT(nn.Module):
     each passed through its own LayerNorm.
     """
 
-    def __init__(self, cfg: ViTConfig | None = None):
+    def __init__(self, cfg: ViTConfig | None = None, patch_embed: bool = True):
+        """``patch_embed=False``: no patch projection of its own; tokens come from outside (:meth:`encode`)."""
         super().__init__()
         self.cfg = cfg = cfg or ViTConfig()
         if cfg.dim % cfg.heads:
@@ -155,16 +156,21 @@ class ViT(nn.Module):
         if not blocks or blocks != sorted(set(blocks)) or blocks[0] < 0 or blocks[-1] != cfg.depth - 1:
             raise ValueError(f"vit.feature_blocks {cfg.feature_blocks} must be increasing block "
                              f"indices ending with the last block ({cfg.depth - 1})")
-        self.patch_embed = PatchEmbed(cfg.patch_size, cfg.dim)
+        self.patch_embed = PatchEmbed(cfg.patch_size, cfg.dim) if patch_embed else None
         self.rope = RotaryEmbedding2D(cfg.dim // cfg.heads, cfg.rope_base)
         self.blocks = nn.ModuleList(Block(cfg.dim, cfg.heads, cfg.mlp_ratio, cfg.qkv_bias)
                                     for _ in range(cfg.depth))
         self.norms = nn.ModuleList(nn.LayerNorm(cfg.dim) for _ in cfg.feature_blocks)
 
     def forward(self, img: torch.Tensor) -> list[torch.Tensor]:
-        gh, gw = img.shape[-2] // self.cfg.patch_size, img.shape[-1] // self.cfg.patch_size
-        rope = self.rope(gh, gw, img.device)
-        x = self.patch_embed(img)
+        if self.patch_embed is None:
+            raise RuntimeError("this ViT was built without a patch embedding: call encode(tokens, grid)")
+        p = self.cfg.patch_size
+        return self.encode(self.patch_embed(img), (img.shape[-2] // p, img.shape[-1] // p))
+
+    def encode(self, x: torch.Tensor, grid: tuple[int, int]) -> list[torch.Tensor]:
+        """Tokens (B, gh·gw, dim) on a (gh, gw) patch grid, row-major → the feature list of :meth:`forward`."""
+        rope = self.rope(*grid, x.device)
         feats = []
         for i, block in enumerate(self.blocks):
             x = block(x, rope)

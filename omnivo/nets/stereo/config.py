@@ -21,6 +21,7 @@ from typing import Any, Mapping
 from omnivo.errors import ConfigError
 from omnivo.config import from_dict, merge, to_dict
 from omnivo.nets.normal.config import config_dict as normal_config_dict
+from omnivo.nets.normal.config import STORED_DEFAULTS as NORMAL_STORED_DEFAULTS
 from omnivo.nets.normal.config import normal_config
 
 from .adapter import AdapterConfig
@@ -70,7 +71,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "iterations": 22,
     },
     "micro": {  # a minimal network (≈ 0.2 M parameters) for tests and pipeline smoke runs, not for use
-        "prior": {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "cross": {"heads": 2},
+        "prior": {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "stem": {"channels": [4, 8, 8, 16]},
+                  "cross": {"heads": 2},
                   "decoder": {"level_channels": [8, 16], "scales": [4.0, 2.0], "fusion_channels": 8},
                   "head": {"hidden_channels": 8}},
         "features": {"side_channels": [8, 16], "context_channels": [8, 16]},
@@ -122,6 +124,15 @@ def stereo_config(section: Mapping[str, Any] | None = None, where: str = "model"
     cfg = replace(cfg, prior=normal_config_dict(normal_config(cfg.prior, f"{where}.prior")))
     _check(cfg, where)
     return cfg
+
+
+def stored_stereo_config(stored: Mapping[str, Any], where: str = "model_config") -> HOmniStereoConfig:
+    """A config read back from a checkpoint (:func:`config_dict` output) → config; its prior section
+    is read as a stored normal config (:func:`omnivo.nets.normal.config.stored_normal_config`)."""
+    stored = dict(stored)
+    if isinstance(stored.get("prior"), Mapping):
+        stored["prior"] = {**NORMAL_STORED_DEFAULTS, **stored["prior"]}
+    return stereo_config(stored, where)
 
 
 def config_dict(cfg: HOmniStereoConfig) -> dict[str, Any]:

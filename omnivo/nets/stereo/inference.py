@@ -20,7 +20,7 @@ from omnivo.nets.runtime import flush_denormals
 from omnivo.nets.normal.inference import image_to_tensor
 from omnivo.nets.normal.ray_embedding import lonlat_map
 
-from .config import config_dict, stereo_config
+from .config import config_dict, stored_stereo_config
 from .model import HOmniStereo
 
 STAGE_DISPARITY = "disparity"
@@ -53,7 +53,7 @@ def resolve_checkpoint(path: str | Path | None) -> Path:
 
 def model_from_payload(payload: Mapping[str, Any], path: str | Path) -> HOmniStereo:
     """The model of a loaded weights payload (config checked, state dict loaded strictly)."""
-    cfg = stereo_config(payload["model_config"], where=f"{path}: model_config")
+    cfg = stored_stereo_config(payload["model_config"], where=f"{path}: model_config")
     model = HOmniStereo(cfg)
     load_state_strict(model, payload["model"], path)
     return model

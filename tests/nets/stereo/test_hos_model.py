@@ -8,7 +8,7 @@ from omnivo.errors import ConfigError
 from omnivo.nets.normal import lonlat_map, normal_config
 from omnivo.nets.normal.config import config_dict as normal_config_dict
 from omnivo.nets.stereo import HOmniStereo, stereo_config
-from omnivo.nets.stereo.config import config_dict
+from omnivo.nets.stereo.config import config_dict, stored_stereo_config
 
 MICRO = {"preset": "micro"}
 ROLL_TOLERANCE_PX = 1e-3
@@ -41,6 +41,13 @@ class TestConfig:
         stored = config_dict(cfg)
         assert "preset" not in stored["prior"] and stored["prior"]["vit"]["depth"] == 4
         assert stereo_config(stored) == cfg
+        assert stored_stereo_config(stored) == cfg
+
+    def test_stored_prior_from_before_the_stem_has_plain_patches(self):
+        stored = config_dict(stereo_config({"preset": "tiny"}))
+        del stored["prior"]["stem"]
+        assert list(stored_stereo_config(stored).prior["stem"]["channels"]) == []
+        assert list(stereo_config(stored).prior["stem"]["channels"]) == [16, 32, 64, 128]
 
     @pytest.mark.parametrize("section, match", [
         ({"updates": {}}, "model: unknown key 'updates'"),
