@@ -95,8 +95,10 @@ class TestResult:
         assert (r.depth[~r.valid] == 0).all() and (r.depth[r.valid] > 0).all()
         assert (r.disparity[~r.valid] == 0).all() and np.isinf(r.uncertainty[~r.valid]).all()
         assert np.isfinite(r.uncertainty[r.valid]).all() and (r.uncertainty[r.valid] > 0).all()
+        # atol: an untrained network gives some disparities close to the geometric limit, where the depth
+        # (micrometres) is the difference of two nearly equal terms and float32 paths differ by ~1e-8 m
         np.testing.assert_allclose(r.depth[r.valid], disparity_px_to_depth(r.disparity, calib.baseline)[r.valid],
-                                   rtol=1e-4)
+                                   rtol=1e-4, atol=1e-6)
 
     def test_matches_the_network_and_caches_the_lonlat_per_geometry(self, checkpoint):
         top, bottom = _pair(32, 64)
