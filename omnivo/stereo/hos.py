@@ -26,7 +26,6 @@ from ..nets.runtime import AUTO_DEVICE, resolve_device as nets_resolve_device
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
 
 
-
 @dataclass(frozen=True)
 class HosConfig:
     """Settings of the ``hos`` backend."""

@@ -84,13 +84,16 @@ STORED_DEFAULTS: dict[str, Any] = {"stem": {"channels": []}}
 convolutional stem came in December 2026; configs stored before have no ``stem`` and plain patches)."""
 
 
-def stored_normal_config(stored: Mapping[str, Any], where: str = "model_config") -> NormalNetConfig:
-    """A config read back from a checkpoint (:func:`config_dict` output) → config.
+def with_stored_defaults(stored: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored config dict with the keys it lacks because it predates them set to
+    :data:`STORED_DEFAULTS` (what those models had), not to today's defaults."""
+    return {**STORED_DEFAULTS, **stored}
 
-    Keys the stored dict lacks because it predates them take :data:`STORED_DEFAULTS`, not today's
-    defaults, so older checkpoints keep loading.
-    """
-    return normal_config({**STORED_DEFAULTS, **stored}, where)
+
+def stored_normal_config(stored: Mapping[str, Any], where: str = "model_config") -> NormalNetConfig:
+    """A config read back from a checkpoint (:func:`config_dict` output) → config; older checkpoints
+    keep loading (:func:`with_stored_defaults`)."""
+    return normal_config(with_stored_defaults(stored), where)
 
 
 def config_dict(cfg: NormalNetConfig) -> dict[str, Any]:

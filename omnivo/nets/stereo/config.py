@@ -21,8 +21,7 @@ from typing import Any, Mapping
 from omnivo.errors import ConfigError
 from omnivo.config import from_dict, merge, to_dict
 from omnivo.nets.normal.config import config_dict as normal_config_dict
-from omnivo.nets.normal.config import STORED_DEFAULTS as NORMAL_STORED_DEFAULTS
-from omnivo.nets.normal.config import normal_config
+from omnivo.nets.normal.config import normal_config, with_stored_defaults
 
 from .adapter import AdapterConfig
 from .corr_lookup import LookupConfig
@@ -128,10 +127,10 @@ def stereo_config(section: Mapping[str, Any] | None = None, where: str = "model"
 
 def stored_stereo_config(stored: Mapping[str, Any], where: str = "model_config") -> HOmniStereoConfig:
     """A config read back from a checkpoint (:func:`config_dict` output) → config; its prior section
-    is read as a stored normal config (:func:`omnivo.nets.normal.config.stored_normal_config`)."""
+    is read as a stored normal config (:func:`omnivo.nets.normal.config.with_stored_defaults`)."""
     stored = dict(stored)
     if isinstance(stored.get("prior"), Mapping):
-        stored["prior"] = {**NORMAL_STORED_DEFAULTS, **stored["prior"]}
+        stored["prior"] = with_stored_defaults(stored["prior"])
     return stereo_config(stored, where)
 
 
