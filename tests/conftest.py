@@ -1,8 +1,12 @@
 """Fixtures shared across the test packages."""
 
+import importlib.util
 import sys
+from pathlib import Path
 
 import pytest
+
+TOOLS = Path(__file__).resolve().parents[1] / "tools"
 
 
 @pytest.fixture(scope="module")
@@ -27,3 +31,14 @@ def _no_flush_to_zero_leak():
     torch = sys.modules.get("torch")
     if torch is not None:
         torch.set_flush_denormal(False)
+
+
+@pytest.fixture(scope="session")
+def load_tool():
+    """``load_tool(name)`` → the module ``tools/<name>.py`` (tools are scripts, not a package)."""
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, TOOLS / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+        return module
+    return load

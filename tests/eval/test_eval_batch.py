@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import csv
-import importlib.util
 import io
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -18,7 +16,6 @@ from omnivo.geometry.poses import make_pose
 from omnivo.io.trajectory import write_tum
 
 N = 25
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "eval_rte_rre.py"
 
 
 @pytest.fixture
@@ -37,16 +34,14 @@ def layout(tmp_path):
     return tmp_path
 
 
-def load_tool():
-    spec = importlib.util.spec_from_file_location("eval_rte_rre", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+@pytest.fixture(scope="module")
+def tool(load_tool):
+    return load_tool("eval_rte_rre")
 
 
-def test_tool_on_layout(layout, capsys):
+def test_tool_on_layout(layout, tool, capsys):
     out = layout / "tables"
-    assert load_tool().main(["--runs", str(layout / "runs"), "--sequences", str(layout / "sequences"),
+    assert tool.main(["--runs", str(layout / "runs"), "--sequences", str(layout / "sequences"),
                              "--out", str(out)]) == 0
     md = (out / "rte_rre.md").read_text()
     assert md in capsys.readouterr().out
@@ -67,9 +62,8 @@ def test_tool_on_layout(layout, capsys):
     assert f"| seqA | good | {N} | {expected.rte.stats.rmse:.6f} |" in md
 
 
-def test_tool_nothing_evaluated(tmp_path, capsys):
+def test_tool_nothing_evaluated(tmp_path, tool, capsys):
     (tmp_path / "runs" / "s" / "m").mkdir(parents=True)
-    tool = load_tool()
     assert tool.main(["--runs", str(tmp_path / "runs"), "--sequences", str(tmp_path), "--out",
                       str(tmp_path / "o")]) == tool.EXIT_NOTHING_EVALUATED
 

@@ -1,9 +1,7 @@
 """Stages 2 (disparity) and 3 (uncertainty) of the stereo network: configs, what is frozen, an
 overfit check, micro runs through the shared trainer, and the prior ablation tool."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
@@ -21,7 +19,6 @@ from omnivo.train.stages import get_stage
 from omnivo.train.trainer import make_optimizer, train
 from omnivo.train.uncertainty_stage import STAGE as UNCERTAINTY
 
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "hos_prior_ablation.py"
 H, W = 32, 64
 CROP = (32, 48)
 DATA_AUGMENT = {"resize_height": [32, 40], "crop": list(CROP)}
@@ -157,11 +154,8 @@ class TestUncertaintyStage:
 
 
 @pytest.fixture(scope="module")
-def tool():
-    spec = importlib.util.spec_from_file_location("hos_prior_ablation", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def tool(load_tool):
+    return load_tool("hos_prior_ablation")
 
 
 class TestPriorAblationTool:

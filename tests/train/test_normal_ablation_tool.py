@@ -1,6 +1,4 @@
-import importlib.util
 import json
-from pathlib import Path
 
 import pytest
 import torch
@@ -9,7 +7,6 @@ from box_room import write_box_pairs
 from omnivo.nets.normal import NormalEstimator, normal_config
 from omnivo.nets.normal.inference import save_normal_estimator
 
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "normal_ablation.py"
 H, W = 32, 64
 MICRO = {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "cross": {"heads": 2},
          "decoder": {"level_channels": [8, 16], "scales": [4.0, 2.0], "fusion_channels": 8},
@@ -17,11 +14,8 @@ MICRO = {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "
 
 
 @pytest.fixture(scope="module")
-def tool():
-    spec = importlib.util.spec_from_file_location("normal_ablation", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def tool(load_tool):
+    return load_tool("normal_ablation")
 
 
 def _weights(path, **over):
