@@ -5,8 +5,8 @@
 For each pair of an ``omnivo synth pairs`` folder: the prediction on the bottom image (its own size),
 the angular error against the camera-frame ground truth on the pixels that have one, the rig's tilt
 (angle between the camera's y axis and the world's vertical, from ``meta/T_world_cam``) and the scene
-kind (``meta/scene_kind``).  Errors are pooled over the pixels of each group, as in ``omnivo
-eval-normals``; the groups are tilt bins (TILT_BINS_DEG) and scene kinds.
+kind (``meta/scene_kind``).  Errors are pooled over the pixels of each group with ``NormalMetricsAccumulator``,
+as in ``omnivo eval-normals``; the groups are tilt bins (TILT_BINS_DEG) and scene kinds.
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 TILT_BINS_DEG = (0.0, 15.0, 30.0, 45.0, 90.0)
 """Edges of the tilt groups (the generator draws roll and pitch in ±45°)."""
-WITHIN_DEG = 11.5
-"""The δ threshold reported beside the mean."""
+WITHIN_KEY = "within_11.5_pct"
+"""The δ share printed beside the mean (all shares of ``NormalMetrics`` are in the results file)."""
 
 
 def tilt_deg(T_world_cam) -> float:
@@ -33,22 +33,21 @@ def tilt_deg(T_world_cam) -> float:
 
 
 def group_rows(rows: list[dict]) -> dict[str, dict]:
-    """rows: {"tilt_deg", "kind", "pixels", "error_sum", "within"} per image → pooled figures per group."""
-    def pooled(sel: list[dict]) -> dict:
-        n = sum(r["pixels"] for r in sel)
-        return {"images": len(sel), "mean_deg": sum(r["error_sum"] for r in sel) / n,
-                f"within_{WITHIN_DEG}_pct": 100.0 * sum(r["within"] for r in sel) / n}
+    """rows: {"tilt_deg", "kind", "metrics": NormalMetricsAccumulator} per image → per group (tilt bins,
+    then scene kinds) the number of images and the metrics of their pooled pixels."""
+    from omnivo.eval.normal_metrics import NormalMetricsAccumulator
 
-    groups = {}
-    for lo, hi in zip(TILT_BINS_DEG[:-1], TILT_BINS_DEG[1:]):
-        sel = [r for r in rows if lo <= r["tilt_deg"] < hi and r["pixels"]]
-        if sel:
-            groups[f"tilt {lo:g}-{hi:g} deg"] = pooled(sel)
-    for kind in sorted({r["kind"] for r in rows}):
-        sel = [r for r in rows if r["kind"] == kind and r["pixels"]]
-        if sel:
-            groups[f"kind {kind}"] = pooled(sel)
-    return groups
+    def pooled(sel: list[dict]) -> dict:
+        acc = NormalMetricsAccumulator()
+        for r in sel:
+            acc.merge(r["metrics"])
+        return {"images": len(sel), **acc.result().to_dict()}
+
+    rows = [r for r in rows if r["metrics"].count]
+    selections = {f"tilt {lo:g}-{hi:g} deg": [r for r in rows if lo <= r["tilt_deg"] < hi]
+                  for lo, hi in zip(TILT_BINS_DEG[:-1], TILT_BINS_DEG[1:])}
+    selections.update({f"kind {k}": [r for r in rows if r["kind"] == k] for k in sorted({r["kind"] for r in rows})})
+    return {name: pooled(sel) for name, sel in selections.items() if sel}
 
 
 def main(argv=None) -> int:
@@ -61,7 +60,7 @@ def main(argv=None) -> int:
 
     from tqdm import tqdm
 
-    from omnivo.eval.normal_metrics import angular_error_deg
+    from omnivo.eval.normal_metrics import NormalMetricsAccumulator
     from omnivo.io.pairs import open_pairs
     from omnivo.nets.normal.inference import estimate_normals, load_normal_estimator, resolve_checkpoint
 
@@ -70,16 +69,14 @@ def main(argv=None) -> int:
     rows = []
     for i in tqdm(range(min(len(pairs), args.max_pairs or len(pairs))), desc="pairs"):
         s = pairs.read(i, ("bottom", "normals", "meta"))
-        has_gt = np.linalg.norm(s.normals, axis=-1) > 0.5
-        err = angular_error_deg(estimate_normals(model, s.bottom, pairs.fov_deg).normals_cam, s.normals)[has_gt]
-        rows.append({"name": pairs.names[i], "tilt_deg": tilt_deg(s.meta["T_world_cam"]),
-                     "kind": s.meta.get("scene_kind", "unknown"), "pixels": int(err.size),
-                     "error_sum": float(err.sum()), "within": int((err < WITHIN_DEG).sum())})
+        acc = NormalMetricsAccumulator()  # skips the pixels without ground truth, as eval-normals does
+        acc.add(estimate_normals(model, s.bottom, pairs.fov_deg).normals_cam, s.normals)
+        rows.append({"tilt_deg": tilt_deg(s.meta["T_world_cam"]), "kind": s.meta.get("scene_kind", "unknown"),
+                     "metrics": acc})
     result = {"data": args.data, "checkpoint": str(resolve_checkpoint(args.checkpoint)), "pairs": len(rows),
               "groups": group_rows(rows)}
     for name, g in result["groups"].items():
-        print(f"{name:22s} {g['images']:4d} images  mean {g['mean_deg']:6.2f}°  "
-              f"<{WITHIN_DEG}° {g[f'within_{WITHIN_DEG}_pct']:5.1f} %")
+        print(f"{name:22s} {g['images']:4d} images  mean {g['mean_deg']:6.2f}°  {WITHIN_KEY} {g[WITHIN_KEY]:5.1f}")
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps(result, indent=1) + "\n")
     print("wrote", args.out)

@@ -75,6 +75,15 @@ class NormalMetricsAccumulator:
         for i, t in enumerate(self.thresholds):
             self.below[i] += int(np.count_nonzero(err < t))
 
+    def merge(self, other: "NormalMetricsAccumulator") -> None:
+        """Add the sums of ``other`` (same thresholds): pooling the pixels of both."""
+        if tuple(other.thresholds) != tuple(self.thresholds):
+            raise ValueError(f"thresholds differ: {other.thresholds} vs {self.thresholds}")
+        self.count += other.count
+        self.sum_err += other.sum_err
+        self.sum_sq += other.sum_sq
+        self.below = [a + b for a, b in zip(self.below, other.below)]
+
     def result(self) -> NormalMetrics:
         """Pooled metrics; NaN figures when no pixel was valid."""
         n = self.count

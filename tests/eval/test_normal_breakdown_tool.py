@@ -1,22 +1,23 @@
 """tools/normal_breakdown.py: the rig tilt from a pose and the pooling of per-image errors by group."""
 
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
+from omnivo.eval.normal_metrics import NormalMetricsAccumulator
 from omnivo.geometry.poses import exp_so3, make_pose
 
-TOOL = Path(__file__).resolve().parents[2] / "tools" / "normal_breakdown.py"
+
+def _image(pixels: int, error_deg: float) -> NormalMetricsAccumulator:
+    """The accumulator of an image whose ``pixels`` predictions are all ``error_deg`` off."""
+    a = np.radians(error_deg)
+    acc = NormalMetricsAccumulator()
+    acc.add(np.tile([np.sin(a), 0.0, np.cos(a)], (pixels, 1)), np.tile([0.0, 0.0, 1.0], (pixels, 1)))
+    return acc
 
 
 @pytest.fixture(scope="module")
-def tool():
-    spec = importlib.util.spec_from_file_location("normal_breakdown", TOOL)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+def tool(load_tool):
+    return load_tool("normal_breakdown")
 
 
 class TestTilt:
@@ -32,12 +33,13 @@ class TestTilt:
 
 class TestGroups:
     def test_pooled_over_pixels(self, tool):
-        rows = [{"tilt_deg": 5.0, "kind": "indoor", "pixels": 100, "error_sum": 1000.0, "within": 10},
-                {"tilt_deg": 10.0, "kind": "chaotic", "pixels": 300, "error_sum": 6000.0, "within": 30},
-                {"tilt_deg": 40.0, "kind": "indoor", "pixels": 100, "error_sum": 3000.0, "within": 0}]
+        rows = [{"tilt_deg": 5.0, "kind": "indoor", "metrics": _image(100, 10.0)},
+                {"tilt_deg": 10.0, "kind": "chaotic", "metrics": _image(300, 20.0)},
+                {"tilt_deg": 40.0, "kind": "indoor", "metrics": _image(100, 30.0)},
+                {"tilt_deg": 20.0, "kind": "outdoor", "metrics": NormalMetricsAccumulator()}]  # no GT pixel
         g = tool.group_rows(rows)
         assert set(g) == {"tilt 0-15 deg", "tilt 30-45 deg", "kind chaotic", "kind indoor"}
         assert g["tilt 0-15 deg"]["images"] == 2
         assert g["tilt 0-15 deg"]["mean_deg"] == pytest.approx(7000.0 / 400)  # pixel-weighted, not 15.0
-        assert g["tilt 0-15 deg"]["within_11.5_pct"] == pytest.approx(10.0)
+        assert g["tilt 0-15 deg"]["within_11.5_pct"] == pytest.approx(25.0)
         assert g["kind indoor"]["mean_deg"] == pytest.approx(20.0)

@@ -47,6 +47,15 @@ class TestNormalMetrics:
         acc.add(*_at_angles([20, 30]))
         assert acc.result().mean_deg == pytest.approx(20) and acc.result().count == 3
 
+    def test_merge_equals_adding_both(self):
+        one, two = NormalMetricsAccumulator(), NormalMetricsAccumulator()
+        one.add(*_at_angles([1, 6]))
+        two.add(*_at_angles([10, 20, 40]))
+        one.merge(two)
+        assert one.result() == normal_metrics(*_at_angles([1, 6, 10, 20, 40]))
+        with pytest.raises(ValueError, match="thresholds differ"):
+            one.merge(NormalMetricsAccumulator(thresholds=(5.0,)))
+
     def test_empty_and_dict(self):
         m = NormalMetricsAccumulator().result()
         assert m.count == 0 and math.isnan(m.mean_deg)
