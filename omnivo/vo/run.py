@@ -165,21 +165,35 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
     return summary
 
 
-def _load(vo: Odometry, frame) -> tuple:
-    """Read a frame's images and compute its stereo → (frame, stereo, read_s, stereo_s)."""
+READ_AHEAD = 2
+"""Frames read ahead by the reader thread while the stereo thread and the tracker work."""
+
+
+def _read(frame) -> tuple:
+    """Read (and check) a frame's two images → (frame, read_s)."""
     t = time.perf_counter()
-    frame.top, frame.bottom  # read (and check) both images
-    t_read = time.perf_counter()
+    frame.top, frame.bottom
+    return frame, time.perf_counter() - t
+
+
+def _stereo(vo: Odometry, frame, read_s: float) -> tuple:
+    """Compute a read frame's stereo → (frame, stereo, read_s, stereo_s)."""
+    t = time.perf_counter()
     stereo = vo.stereo_of(frame)
-    return frame, stereo, t_read - t, time.perf_counter() - t_read
+    return frame, stereo, read_s, time.perf_counter() - t
+
+
+def _stereo_of_read(vo: Odometry, read_future) -> tuple:
+    return _stereo(vo, *read_future.result())
 
 
 def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bool, on_frame, mappers: list,
                prefetch: bool, stage_totals: dict):
     """Track frames 0 … n−1; the map (created at the first keyframe) is appended to ``mappers``.
 
-    With ``prefetch`` the next frame is read and its stereo computed in a worker thread while the
-    current one is tracked (OpenCV releases the GIL: both cores work).
+    With ``prefetch`` a reader thread reads ``READ_AHEAD`` frames ahead and a stereo thread computes
+    the next frame's stereo while the current one is tracked (three stages in a pipeline; image
+    decoding and OpenCV release the GIL, so both cores work).
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -187,14 +201,17 @@ def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bo
 
     from omnivo.mapping.tsdf import TsdfMap
 
-    with ThreadPoolExecutor(max_workers=1) as pool:
-        ahead = pool.submit(_load, vo, seq[0]) if prefetch and n else None
+    with ThreadPoolExecutor(max_workers=1) as readers, ThreadPoolExecutor(max_workers=1) as pool:
+        reads = {j: readers.submit(_read, seq[j]) for j in range(min(READ_AHEAD, n))} if prefetch else {}
+        ahead = pool.submit(_stereo_of_read, vo, reads.pop(0)) if prefetch and n else None
         for i in tqdm(range(n), desc="omnivo run", unit="frame", disable=not progress, dynamic_ncols=True):
             if ahead is not None:
                 frame, stereo, read_s, stereo_s = ahead.result()
-                ahead = pool.submit(_load, vo, seq[i + 1]) if i + 1 < n else None
+                if i + READ_AHEAD < n:
+                    reads[i + READ_AHEAD] = readers.submit(_read, seq[i + READ_AHEAD])
+                ahead = pool.submit(_stereo_of_read, vo, reads.pop(i + 1)) if i + 1 < n else None
             else:
-                frame, stereo, read_s, stereo_s = _load(vo, seq[i])
+                frame, stereo, read_s, stereo_s = _stereo(vo, *_read(seq[i]))
             result = vo.track(frame, stereo)
             result.timings.update(read=read_s, stereo=stereo_s)
             for stage in ("read", "stereo"):

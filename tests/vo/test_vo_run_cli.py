@@ -105,12 +105,16 @@ class TestEvalMap:
 
 
 class TestPrefetch:
-    def test_same_trajectory_with_and_without_the_worker_thread(self, seq, tmp_path):
-        from omnivo.vo.run import run_sequence
+    @pytest.mark.parametrize("frames", [1, 2, 5])  # fewer frames than the read-ahead, and more
+    def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames):
+        from omnivo.vo.run import READ_AHEAD, run_sequence
 
+        assert READ_AHEAD >= 2
         a = run_sequence(seq, tmp_path / "a", stereo="gt", build_map=False, progress=False, prefetch=True,
-                         max_frames=5, evaluate=False)
+                         max_frames=frames, evaluate=False)
         b = run_sequence(seq, tmp_path / "b", stereo="gt", build_map=False, progress=False, prefetch=False,
-                         max_frames=5, evaluate=False)
+                         max_frames=frames, evaluate=False)
         np.testing.assert_allclose(a.poses, b.poses, atol=1e-9)
-        assert a.metrics is None and len(a.poses) == 5
+        assert a.metrics is None and len(a.poses) == frames
+        assert [r["index"] for r in map(json.loads, (tmp_path / "a" / "frames.jsonl").read_text().splitlines())] \
+            == list(range(frames))
