@@ -5,8 +5,10 @@ Notation: ``points_src`` (the current frame) are mapped onto ``points_dst`` (the
 :mod:`omnivo.vo.lifting`); the residual ``e = q − (R p + t)`` has covariance
 ``C = Σ_q + R Σ_p Rᵀ`` and is measured in Mahalanobis units ``s = √(eᵀ C⁻¹ e)``.
 
-The pose covariance (6×6) is H⁻¹ of the final normal equations, scaled up by the a-posteriori
-variance factor when the residuals are larger than the point covariances predict
+The pose covariance (6×6) is by default the robust M-estimator's sandwich A⁻¹ B A⁻¹
+(:func:`sandwich_covariance`: consistent for any kernel width, and it follows the residuals actually
+seen), or with ``covariance: hessian`` H⁻¹ of the final weighted normal equations, scaled up by the
+a-posteriori variance factor when the residuals are larger than the point covariances predict
 (``scale_covariance``); it is expressed like GTSAM's ``Pose3`` tangent space: the true transform is
 ``T̂ · Exp(δ)`` with ``δ = (ω, v)``, rotation first, so it can be handed to ``BetweenFactorPose3``.
 """
@@ -120,6 +122,18 @@ def robust_weights(s: np.ndarray, loss: str, scale: float) -> np.ndarray:
     raise ValueError(f"unknown robust loss '{loss}' (huber, cauchy, none)")
 
 
+def influence_slope(s: np.ndarray, loss: str, scale: float) -> np.ndarray:
+    """ψ'(s) = ρ''(s) of a robust loss at residual norms ``s`` (the weights are ψ(s) / s), (*) → (*)."""
+    if loss == "huber":
+        return np.where(s <= scale, 1.0, 0.0)
+    if loss == "cauchy":
+        u = (s / scale) ** 2
+        return (1.0 - u) / (1.0 + u) ** 2
+    if loss == "none":
+        return np.ones_like(s)
+    raise ValueError(f"unknown robust loss '{loss}' (huber, cauchy, none)")
+
+
 def _ransac_iterations_needed(inlier_ratio: float, confidence: float) -> float:
     good = inlier_ratio ** MIN_POINTS
     if good <= 0.0:
@@ -168,24 +182,61 @@ def _skew(v: np.ndarray) -> np.ndarray:
     return S
 
 
+def _jacobian(T, p):
+    """∂(R p + t)/∂(ω, v) for the right perturbation T · Exp(δ): (N, 3, 6)."""
+    R = T[:3, :3]
+    return np.concatenate([R @ _skew(p), np.broadcast_to(-R, p.shape[:1] + (3, 3))], axis=-1)
+
+
+def _residuals(T, p, q, cov_p, cov_q):
+    """(residuals e (N, 3), their information W (N, 3, 3), Mahalanobis norms s (N,))."""
+    W = residual_information(cov_p, cov_q, T[:3, :3])
+    e = q - (p @ T[:3, :3].T + T[:3, 3])
+    return e, W, np.sqrt(np.maximum(_quadratic_form(e, W), 0.0))
+
+
 def _normal_equations(T, p, q, cov_p, cov_q, loss, scale):
-    R, t = T[:3, :3], T[:3, 3]
-    W = residual_information(cov_p, cov_q, R)
-    e = q - (p @ R.T + t)
-    s = np.sqrt(np.maximum(_quadratic_form(e, W), 0.0))
+    e, W, s = _residuals(T, p, q, cov_p, cov_q)
     W = W * robust_weights(s, loss, scale)[:, None, None]
-    J = np.concatenate([R @ _skew(p), np.broadcast_to(-R, p.shape[:1] + (3, 3))], axis=-1)  # (N,3,6)
+    J = _jacobian(T, p)
     WJ = W @ J
     H = J.reshape(-1, 6).T @ WJ.reshape(-1, 6)
     g = WJ.reshape(-1, 6).T @ e.reshape(-1)
     return H, g, s
 
 
+def sandwich_covariance(T, p, q, cov_p, cov_q, loss: str, scale: float) -> np.ndarray:
+    """The robust M-estimator's pose covariance A⁻¹ B A⁻¹ at the solution T (6, 6).
+
+    With ρ(s) on the Mahalanobis norm s = √(eᵀWe) and the weight w = ψ(s)/s: the exact Hessian of
+    Σ ρ is A = Σ Jᵀ [w W + (ψ'(s) − w) (We)(We)ᵀ / s²] J and the gradients' scatter is
+    B = Σ w² Jᵀ (We)(We)ᵀ J (× 3N / (3N − 6)).  Unlike H⁻¹ of the weighted normal equations it does
+    not depend on the kernel's width for correct point covariances, and it grows with the residuals
+    actually seen.  Falls back to H⁻¹ B H⁻¹ (the weighted normal equations as A) where A is not
+    positive definite (a redescending kernel with many residuals beyond its width).
+    """
+    e, W, s = _residuals(T, p, q, cov_p, cov_q)
+    w = robust_weights(s, loss, scale)
+    We = np.einsum("nij,nj->ni", W, e)
+    J = _jacobian(T, p)
+    JtWe = np.einsum("nki,nk->ni", J, We)  # (N, 6)
+    H = np.einsum("nki,nkl,nlj->ij", J, W * w[:, None, None], J)
+    curv = (influence_slope(s, loss, scale) - w) / np.maximum(s * s, 1e-300)
+    A = H + np.einsum("n,ni,nj->ij", curv, JtWe, JtWe)
+    dof = 3 * len(s)
+    B = np.einsum("n,ni,nj->ij", w * w, JtWe, JtWe) * (dof / max(dof - 6, 1))
+    if np.linalg.eigvalsh(0.5 * (A + A.T))[0] <= 1e-9 * np.trace(H):
+        A = H
+    A_inv = np.linalg.inv(A)
+    return A_inv @ B @ A_inv.T
+
+
 def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentConfig):
     """Robust weighted Gauss-Newton on SE(3) from ``T_init`` (all points are used, with weights).
 
     Returns (T_dst_src (4, 4), covariance (6, 6), mahalanobis residual norms (N,)).
-    The covariance is H⁻¹ of the final normal equations (robust weights included).
+    The covariance follows ``cfg.covariance``: ``sandwich`` (:func:`sandwich_covariance`) or
+    ``hessian``, H⁻¹ of the final weighted normal equations.
     """
     T = np.array(T_init, dtype=np.float64)
     for _ in range(cfg.iterations):
@@ -198,7 +249,13 @@ def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentC
             break
     H, _, s = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
                                 cfg.robust_loss, cfg.robust_scale)
-    return T, np.linalg.inv(H), s
+    if cfg.covariance == "sandwich":
+        cov = sandwich_covariance(T, points_src, points_dst, cov_src, cov_dst, cfg.robust_loss, cfg.robust_scale)
+    elif cfg.covariance == "hessian":
+        cov = np.linalg.inv(H)
+    else:
+        raise ValueError(f"unknown alignment covariance '{cfg.covariance}' (sandwich, hessian)")
+    return T, cov, s
 
 
 def align(points_src: np.ndarray, points_dst: np.ndarray, cov_src: np.ndarray, cov_dst: np.ndarray,
@@ -235,7 +292,7 @@ def align(points_src: np.ndarray, points_dst: np.ndarray, cov_src: np.ndarray, c
             fail.reason = f"{int(inl.sum())} inliers after refinement < {cfg.min_inliers}"
             return fail
     rmse = float(np.sqrt(np.mean(s ** 2)))
-    if cfg.scale_covariance:
+    if cfg.scale_covariance and cfg.covariance == "hessian":
         cov = cov * max(1.0, variance_factor(s, cfg))
     return AlignmentResult(T, cov, inl, True, rmse_mahalanobis=rmse)
 

@@ -83,8 +83,10 @@ class LiftingConfig:
     """Points closer than this are dropped (always, also without the filter)."""
     max_depth_m: float = 100.0
     """Points farther than this are dropped (always)."""
-    match_sigma_px: float = 0.5
-    """Standard deviation of a match's direction, in ERP pixels (sets the across-ray covariance)."""
+    match_sigma_px: float = 0.2
+    """Standard deviation of a match's direction, in ERP pixels (sets the across-ray covariance): the
+    core of the match errors against ray-cast truth (median 0.13–0.17 px on rendered sequences, with
+    a heavy tail that the robust kernel and the inlier threshold handle; ``tools/match_precision.py``)."""
     min_disparity_sigma_px: float = 0.1
     """Floor of the disparity uncertainty (px) used in the covariance."""
 
@@ -97,14 +99,19 @@ class AlignmentConfig:
     """Number of 3-point hypotheses (fewer when the inlier ratio allows, see ``ransac_confidence``)."""
     ransac_confidence: float = 0.999
     """Stop early once this probability of an all-inlier sample is reached."""
-    inlier_chi2: float = 11.34
-    """Inlier threshold on the squared Mahalanobis residual (χ², 3 dof, 99 %)."""
+    inlier_chi2: float = 70.9
+    """Inlier threshold on the squared Mahalanobis residual: 8.4 σ, so that matches off by up to
+    ≈ 1.7 px (the heavy tail of the match errors, 2–7 % above 1 px) stay inliers and are down-weighted
+    by the robust kernel rather than dropped (on synthetic Gaussian points: χ², 3 dof, beyond 99.99 %)."""
     min_inliers: int = 20
     """Fewer inliers = tracking failure."""
-    robust_loss: str = "huber"
+    robust_loss: str = "cauchy"
     """``huber``, ``cauchy`` or ``none`` (on the Mahalanobis residual)."""
     robust_scale: float = 2.0
-    """Kernel width in Mahalanobis units."""
+    """Kernel width in Mahalanobis units (with the 0.2 px match σ: weight ½ at 0.4 px across the ray).
+    On three tuning sequences (seeds 21, 23, 24; not the figures' sequences) Cauchy with σ 0.2 px
+    lowered the RTE from 0.0014 / 0.0151 / 0.0032 m (Huber 2, σ 0.5 px, χ² 11.34) to 0.0009 / 0.0135 /
+    0.0027 m with sgbm, 0.0010 / 0.0065 / 0.0030 → 0.0009 / 0.0047 / 0.0023 m with gt depth."""
     iterations: int = 10
     """Gauss-Newton iterations of the refinement."""
     weighting: str = "covariance"
@@ -112,8 +119,11 @@ class AlignmentConfig:
     ``uniform_sigma_m`` for every point: plain distances between matched 3D points, an ablation)."""
     uniform_sigma_m: float = 0.05
     """Point σ of the ``uniform`` weighting (sets the RANSAC inlier distance and the covariance)."""
+    covariance: str = "sandwich"
+    """Pose covariance: ``sandwich`` (the robust M-estimator's A⁻¹ B A⁻¹, consistent for any kernel)
+    or ``hessian`` (H⁻¹ of the weighted normal equations; a kernel narrower than the errors inflates it)."""
     scale_covariance: bool = True
-    """Scale the pose covariance by the a-posteriori variance factor when it exceeds 1."""
+    """With ``covariance: hessian``: scale it by the a-posteriori variance factor when that exceeds 1."""
     seed: int = 0
     """Seed of the RANSAC sampler (runs are reproducible)."""
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.poses import exp_so3, invert, log_so3, make_pose, rotation_angle, transform_points
-from omnivo.vo.alignment import (align, inv_sym3, kabsch, mahalanobis_sq, residual_information, robust_weights,
-                                 variance_factor)
+from omnivo.vo.alignment import (align, influence_slope, inv_sym3, kabsch, mahalanobis_sq, residual_information,
+                                 robust_weights, sandwich_covariance, variance_factor)
 from omnivo.vo.config import AlignmentConfig
 
 from vo_synthetic import matched_points, random_motion
@@ -90,19 +90,35 @@ class TestAlign:
         assert (res.inliers & outl).sum() <= 3
         assert (res.inliers & ~outl).sum() >= 0.95 * (~outl).sum()
 
-    def test_covariance_is_consistent_nees(self):
+    @pytest.mark.parametrize("outliers, upper", [(0.0, 1.2), (0.2, 1.35)])
+    def test_covariance_is_consistent_nees(self, outliers, upper):
         """Normalised estimation error squared / dof ≈ 1 over many trials (χ²₆ mean is 6)."""
         rng = np.random.default_rng(10)
         nees = []
         for trial in range(150):
             T = random_motion(rng)
-            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=0.2)
+            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=outliers)
             res = align(p, q, cp, cq, AlignmentConfig(seed=trial))
             d = pose_error(res.T_dst_src, T)
             nees.append(d @ np.linalg.solve(res.covariance, d) / 6.0)
         mean = float(np.mean(nees))
-        # 150 trials: the mean of χ²₆/6 has sd ≈ 0.047; allow robust-weight / outlier effects
-        assert 0.8 < mean < 1.25, mean
+        # 150 trials: the mean of χ²₆/6 has sd ≈ 0.047.  The sandwich covariance is estimated from the
+        # residuals of each trial, which adds ≈ 5 % in expectation (N / (N − 7) for a 6 × 6 scatter);
+        # outliers that pass the wide inlier gate add a little more
+        assert 0.85 < mean < upper, mean
+
+    def test_hessian_covariance_of_a_narrow_kernel_is_conservative(self):
+        """H⁻¹ of the weighted normal equations overstates the error of a Cauchy at 2σ (NEES < 1):
+        the reason the sandwich is the default."""
+        rng = np.random.default_rng(11)
+        nees = []
+        for trial in range(60):
+            T = random_motion(rng)
+            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=0.0)
+            res = align(p, q, cp, cq, AlignmentConfig(seed=trial, covariance="hessian"))
+            d = pose_error(res.T_dst_src, T)
+            nees.append(d @ np.linalg.solve(res.covariance, d) / 6.0)
+        assert 0.5 < float(np.mean(nees)) < 0.85
 
     def test_too_few_points_fails_cleanly(self):
         rng = np.random.default_rng(5)
@@ -135,3 +151,41 @@ class TestUniformWeighting:
         p, q, cp, cq, _ = matched_points(rng, np.eye(4), n=30)
         with pytest.raises(ValueError, match="weighting"):
             align(p, q, cp, cq, AlignmentConfig(weighting="equal"))
+
+
+class TestInfluenceSlope:
+    @pytest.mark.parametrize("loss", ["huber", "cauchy", "none"])
+    def test_is_the_derivative_of_the_influence(self, loss):
+        """ψ(s) = w(s)·s; ψ'(s) by central differences (away from Huber's kink at the scale)."""
+        s = np.array([0.1, 0.7, 1.3, 2.9, 5.0, 11.0])
+        h = 1e-6
+        psi = lambda x: robust_weights(x, loss, 2.0) * x  # noqa: E731
+        numeric = (psi(s + h) - psi(s - h)) / (2 * h)
+        np.testing.assert_allclose(influence_slope(s, loss, 2.0), numeric, rtol=1e-5, atol=1e-8)
+
+    def test_unknown_loss(self):
+        with pytest.raises(ValueError, match="unknown robust loss"):
+            influence_slope(np.ones(3), "tukey", 1.0)
+
+
+class TestSandwichCovariance:
+    def _problem(self, seed=3):
+        rng = np.random.default_rng(seed)
+        T = random_motion(rng)
+        p, q, cp, cq, _ = matched_points(rng, T, n=200)
+        return T, p, q, cp, cq
+
+    def test_least_squares_scales_with_the_residuals(self):
+        """Without a robust loss A = H, so doubling every residual at the same pose quadruples A⁻¹BA⁻¹."""
+        T, p, q, cp, cq = self._problem()
+        q_true = transform_points(T, p)
+        c1 = sandwich_covariance(T, p, q, cp, cq, "none", 1.0)
+        c2 = sandwich_covariance(T, p, q_true + 2 * (q - q_true), cp, cq, "none", 1.0)
+        np.testing.assert_allclose(c2, 4 * c1, rtol=1e-9)
+
+    def test_symmetric_positive_definite(self):
+        T, p, q, cp, cq = self._problem(4)
+        for loss in ("huber", "cauchy"):
+            c = sandwich_covariance(T, p, q, cp, cq, loss, 2.0)
+            np.testing.assert_allclose(c, c.T, atol=1e-12 * np.abs(c).max())
+            assert np.linalg.eigvalsh(c)[0] > 0
