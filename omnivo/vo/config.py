@@ -89,6 +89,10 @@ class LiftingConfig:
     a heavy tail that the robust kernel and the inlier threshold handle; ``tools/match_precision.py``)."""
     min_disparity_sigma_px: float = 0.1
     """Floor of the disparity uncertainty (px) used in the covariance."""
+    edge_noise_sigmas: float = 3.0
+    """A ray's four depth neighbours count as straddling a depth edge when their spread exceeds a
+    surface at 80° incidence plus this many relative depth σ (σ_r / r): without the noise term, far
+    points whose disparity is a pixel or two were all taken for edges (0 = geometry only)."""
 
 
 @dataclass

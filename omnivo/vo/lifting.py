@@ -47,12 +47,16 @@ class LiftedPoints:
     filtered: int
 
 
-def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg=None):
+def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg=None,
+                 baseline: float | None = None, noise_sigmas: float = 0.0):
     """Bilinear depth and disparity σ of an ERP map at rays.
 
     rays: (N, 3); depth: (H, W) m (0 = invalid); sigma: (H, W) px.
     Returns (depth (N,), sigma (N,), ok (N,) bool); ``ok`` False where a neighbour is invalid or
-    the neighbours straddle a depth discontinuity.
+    the neighbours straddle a depth discontinuity: their spread exceeds what a surface at
+    ``MAX_INCIDENCE_DEG`` gives, plus ``noise_sigmas`` times the relative depth σ (σ_r / r, from σ_d
+    with ``baseline``) that stereo noise alone puts between neighbours (far points: a 0.1 px disparity
+    noise at 1 px disparity is 10 % of the depth).
     """
     h, w = depth.shape
     u, v = ray_to_pixel(rays, w, h, fov_deg)
@@ -73,10 +77,15 @@ def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg
     s = np.stack([sigma[r, c] for r, c in corners])
     ok = inside & (d > 0).all(0) & np.isfinite(d).all(0) & np.isfinite(s).all(0)
     d_min = np.where(ok, d.min(0), 1.0)
-    max_jump = math.tan(math.radians(MAX_INCIDENCE_DEG)) * lat_range(fov_deg) / h
-    ok &= (d.max(0) - d_min) <= max_jump * d_min
     wts = np.stack(weights)
-    return (wts * np.where(ok, d, 0.0)).sum(0), (wts * np.where(ok, s, 0.0)).sum(0), ok
+    r = (wts * np.where(ok, d, 0.0)).sum(0)
+    sig = (wts * np.where(ok, s, 0.0)).sum(0)
+    allowed = math.tan(math.radians(MAX_INCIDENCE_DEG)) * lat_range(fov_deg) / h
+    if baseline is not None and noise_sigmas > 0:
+        rel = depth_sigma(rays, np.where(ok, r, 1.0), sig, baseline, h, fov_deg) / np.where(ok, r, 1.0)
+        allowed = allowed + noise_sigmas * np.where(np.isfinite(rel), rel, 0.0)
+    ok &= (d.max(0) - d_min) <= allowed * d_min
+    return np.where(ok, r, 0.0), np.where(ok, sig, 0.0), ok
 
 
 def depth_sigma(rays: np.ndarray, depth: np.ndarray, disparity_sigma_px: np.ndarray, baseline: float,
@@ -103,7 +112,8 @@ def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, basel
          cfg: LiftingConfig = LiftingConfig(), fov_deg=None) -> LiftedPoints:
     """Lift unit rays (N, 3) with an ERP depth map (H, W) and its disparity σ map (H, W) px."""
     rays = np.asarray(rays, dtype=np.float64)
-    r, s_d, ok = sample_depth(rays, depth, disparity_sigma, fov_deg)
+    r, s_d, ok = sample_depth(rays, depth, np.maximum(disparity_sigma, cfg.min_disparity_sigma_px), fov_deg,
+                              baseline, cfg.edge_noise_sigmas)
     ok &= (r >= cfg.min_depth_m) & (r <= cfg.max_depth_m)
     s_d = np.maximum(s_d, cfg.min_disparity_sigma_px)
     s_r = np.where(ok, depth_sigma(rays, np.where(ok, r, 1.0), s_d, baseline, depth.shape[0], fov_deg), np.inf)

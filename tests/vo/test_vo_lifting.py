@@ -40,6 +40,18 @@ class TestSampleDepth:
         _, _, ok = sample_depth(np.concatenate([ray_edge, ray_hole]), depth, np.ones((H, W)), None)
         assert not ok.any()
 
+    def test_stereo_noise_of_far_points_is_not_an_edge(self):
+        """A 40 % step between neighbours at 12 m is an edge for the geometry alone (a plane at 80°
+        changes by tan 80° · π / H = 28 % per pixel at H = 64), but not when σ_d = 0.5 px makes the
+        relative depth σ 1.5 there; with a certain depth (σ_d = 1e-4 px) it stays an edge."""
+        depth = sphere(12.0)
+        depth[:, W // 2:] = 12.0 * 1.4
+        ray = np.array([[0.0, 0.0, 1.0]])
+        _, _, geometric = sample_depth(ray, depth, np.full((H, W), 0.5), None)
+        _, _, noisy = sample_depth(ray, depth, np.full((H, W), 0.5), None, baseline=B, noise_sigmas=3.0)
+        _, _, certain = sample_depth(ray, depth, np.full((H, W), 1e-4), None, baseline=B, noise_sigmas=3.0)
+        assert not geometric[0] and noisy[0] and not certain[0]
+
 
 class TestDepthSigma:
     def test_matches_the_map_derivative(self):
