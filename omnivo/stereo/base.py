@@ -199,6 +199,10 @@ class StereoMatcher:
 
     name: ClassVar[str] = ""
     Config: ClassVar[type]
+    overlaps_tracking: ClassVar[bool] = True
+    """Whether running this backend in a worker thread beside the tracker pays (``omnivo run``'s
+    pipeline); False for a backend that already keeps every core busy (a torch network: its
+    intra-op threads and the tracker then only compete)."""
 
     def __init__(self, config=None):
         self.config = config if config is not None else self.Config()

@@ -52,6 +52,7 @@ class HosMatcher(StereoMatcher):
     """The H-OmniStereo network behind the stereo interface (module docstring)."""
 
     Config = HosConfig
+    overlaps_tracking = False  # torch keeps both cores busy: 1.42 fps serial vs 0.89–1.00 in a worker thread
 
     def __init__(self, config=None):
         super().__init__(config)

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .furniture import INDOOR_OBJECTS, rug
-from .materials import FAMILIES, make_material
+from .materials import make_material
 from .scenes import Light, Region, Scene, SceneBuilder, warm_white
 from .shapes import box, yaw_rotation
 from .sky import make_sky

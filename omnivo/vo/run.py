@@ -193,7 +193,8 @@ def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bo
 
     With ``prefetch`` a reader thread reads ``READ_AHEAD`` frames ahead and a stereo thread computes
     the next frame's stereo while the current one is tracked (three stages in a pipeline; image
-    decoding and OpenCV release the GIL, so both cores work).
+    decoding and OpenCV release the GIL, so both cores work); a backend with ``overlaps_tracking``
+    False (it keeps every core busy itself) computes its stereo in this thread, between the reads.
     """
     from concurrent.futures import ThreadPoolExecutor
 
@@ -201,15 +202,18 @@ def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bo
 
     from omnivo.mapping.tsdf import TsdfMap
 
+    overlap = prefetch and getattr(vo.stereo, "overlaps_tracking", True)
     with ThreadPoolExecutor(max_workers=1) as readers, ThreadPoolExecutor(max_workers=1) as pool:
         reads = {j: readers.submit(_read, seq[j]) for j in range(min(READ_AHEAD, n))} if prefetch else {}
-        ahead = pool.submit(_stereo_of_read, vo, reads.pop(0)) if prefetch and n else None
+        ahead = pool.submit(_stereo_of_read, vo, reads.pop(0)) if overlap and n else None
         for i in tqdm(range(n), desc="omnivo run", unit="frame", disable=not progress, dynamic_ncols=True):
-            if ahead is not None:
+            if prefetch and i + READ_AHEAD < n:
+                reads[i + READ_AHEAD] = readers.submit(_read, seq[i + READ_AHEAD])
+            if overlap:
                 frame, stereo, read_s, stereo_s = ahead.result()
-                if i + READ_AHEAD < n:
-                    reads[i + READ_AHEAD] = readers.submit(_read, seq[i + READ_AHEAD])
                 ahead = pool.submit(_stereo_of_read, vo, reads.pop(i + 1)) if i + 1 < n else None
+            elif prefetch:  # read ahead, stereo here (a backend that uses every core itself)
+                frame, stereo, read_s, stereo_s = _stereo(vo, *reads.pop(i).result())
             else:
                 frame, stereo, read_s, stereo_s = _stereo(vo, *_read(seq[i]))
             result = vo.track(frame, stereo)

@@ -2,7 +2,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
 from omnivo.mapping.tsdf import TsdfMap, filtered_depth, map_face_size

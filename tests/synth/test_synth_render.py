@@ -8,7 +8,7 @@ from omnivo.geometry.normals import cam_to_heading_aligned, cam_to_heading_align
 from omnivo.geometry.poses import euler_rig_rotation, make_pose
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px, disparity_px_to_depth, top_to_bottom_grid
 from omnivo.synth.render import RenderConfig, render_rig, render_view, render_views, view_edges
-from omnivo.synth.rig import Rig, RigConfig, sample_rig
+from omnivo.synth.rig import RigConfig, sample_rig
 
 from synth_helpers import NO_EFFECTS, box_room, scene, small
 

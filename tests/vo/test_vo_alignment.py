@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from omnivo.geometry.poses import exp_so3, invert, log_so3, make_pose, rotation_angle, transform_points
+from omnivo.geometry.poses import invert, log_so3, rotation_angle, transform_points
 from omnivo.vo.alignment import (align, influence_slope, inv_sym3, kabsch, mahalanobis_sq, residual_information,
                                  robust_weights, sandwich_covariance, variance_factor)
 from omnivo.vo.config import AlignmentConfig

@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.cubemap import NUM_FACES, ray_to_face_pixel
-from omnivo.geometry.erp import ray_to_pixel
 from omnivo.geometry.poses import exp_so3, invert, make_pose, transform_points
 from omnivo.vo.config import FlowConfig, MatchingConfig
 from omnivo.vo.flow import make_flow

@@ -106,10 +106,14 @@ class TestEvalMap:
 
 class TestPrefetch:
     @pytest.mark.parametrize("frames", [1, 2, 5])  # fewer frames than the read-ahead, and more
-    def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames):
+    @pytest.mark.parametrize("overlap", [True, False])  # stereo in its own thread, or between the reads
+    def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
+                                                                   monkeypatch):
+        from omnivo.vo.gt_depth import GroundTruthDepth
         from omnivo.vo.run import READ_AHEAD, run_sequence
 
         assert READ_AHEAD >= 2
+        monkeypatch.setattr(GroundTruthDepth, "overlaps_tracking", overlap)
         a = run_sequence(seq, tmp_path / "a", stereo="gt", build_map=False, progress=False, prefetch=True,
                          max_frames=frames, evaluate=False)
         b = run_sequence(seq, tmp_path / "b", stereo="gt", build_map=False, progress=False, prefetch=False,
