@@ -220,11 +220,12 @@ def sandwich_covariance(T, p, q, cov_p, cov_q, loss: str, scale: float) -> np.nd
     We = np.einsum("nij,nj->ni", W, e)
     J = _jacobian(T, p)
     JtWe = np.einsum("nki,nk->ni", J, We)  # (N, 6)
-    H = np.einsum("nki,nkl,nlj->ij", J, W * w[:, None, None], J)
+    WJ = (W * w[:, None, None]) @ J
+    H = J.reshape(-1, 6).T @ WJ.reshape(-1, 6)
     curv = (influence_slope(s, loss, scale) - w) / np.maximum(s * s, 1e-300)
-    A = H + np.einsum("n,ni,nj->ij", curv, JtWe, JtWe)
+    A = H + (JtWe * curv[:, None]).T @ JtWe
     dof = 3 * len(s)
-    B = np.einsum("n,ni,nj->ij", w * w, JtWe, JtWe) * (dof / max(dof - 6, 1))
+    B = (JtWe * (w * w)[:, None]).T @ JtWe * (dof / max(dof - 6, 1))
     if np.linalg.eigvalsh(0.5 * (A + A.T))[0] <= 1e-9 * np.trace(H):
         A = H
     A_inv = np.linalg.inv(A)
