@@ -42,9 +42,11 @@ class MatchingConfig:
     face_fov_deg: float = 110.0
     """Field of view of each face (> 90° makes neighbouring faces overlap; keypoints are picked
     only inside the face's own 90° core, so a match may leave the core and stay on the face)."""
-    blur_sigma_px: float = 1.5
+    blur_sigma_px: float = 1.0
     """Gaussian smoothing (ERP pixels) of the grey image before keypoints and flow: sensor noise
-    makes spurious corners and biases the flow in weakly textured regions (0 = off)."""
+    makes spurious corners and biases the flow in weakly textured regions (0 = off).  1.0 rather
+    than 1.5 since the robust alignment: on the tuning renders (seeds 21, 23, 24) sgbm RTE 0.0007 /
+    0.0053 / 0.0026 → 0.0006 / 0.0045 / 0.0024 m, gt 0.0007 / 0.0049 / 0.0021 → 0.0005 / 0.0040 / 0.0021 m."""
     grid_cells: int = 12
     """Keypoint grid per face side: one keypoint (best corner score) per cell."""
     min_corner_score: float = 1e-4
