@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any, Literal, Mapping
 
 from omnivo.config import from_dict, load_yaml, merge
 
@@ -111,7 +111,7 @@ class AlignmentConfig:
     by the robust kernel rather than dropped (on synthetic Gaussian points: χ², 3 dof, beyond 99.99 %)."""
     min_inliers: int = 20
     """Fewer inliers = tracking failure."""
-    robust_loss: str = "cauchy"
+    robust_loss: Literal["huber", "cauchy", "none"] = "cauchy"
     """``huber``, ``cauchy`` or ``none`` (on the Mahalanobis residual)."""
     robust_scale: float = 2.0
     """Kernel width in Mahalanobis units (with the 0.2 px match σ: weight ½ at 0.4 px across the ray).
@@ -120,12 +120,12 @@ class AlignmentConfig:
     0.0027 m with sgbm, 0.0010 / 0.0065 / 0.0030 → 0.0009 / 0.0047 / 0.0023 m with gt depth."""
     iterations: int = 10
     """Gauss-Newton iterations of the refinement."""
-    weighting: str = "covariance"
+    weighting: Literal["covariance", "uniform"] = "covariance"
     """``covariance`` (each point's ray-shaped covariance) or ``uniform`` (isotropic
     ``uniform_sigma_m`` for every point: plain distances between matched 3D points, an ablation)."""
     uniform_sigma_m: float = 0.05
     """Point σ of the ``uniform`` weighting (sets the RANSAC inlier distance and the covariance)."""
-    covariance: str = "sandwich"
+    covariance: Literal["sandwich", "hessian"] = "sandwich"
     """Pose covariance: ``sandwich`` (the robust M-estimator's A⁻¹ B A⁻¹, consistent for any kernel)
     or ``hessian`` (H⁻¹ of the weighted normal equations; a kernel narrower than the errors inflates it)."""
     scale_covariance: bool = True
@@ -165,7 +165,7 @@ class TrackingConfig:
 class PoseGraphConfig:
     """GTSAM pose graph optimised incrementally with ISAM2."""
 
-    robust_kernel: str = "huber"
+    robust_kernel: Literal["huber", "cauchy", "none"] = "huber"
     """``huber``, ``cauchy`` or ``none`` on the between factors (whitened units)."""
     robust_scale: float = 3.0
     """Kernel width in whitened units."""

@@ -37,6 +37,18 @@ class TestLoadConfig:
         with pytest.raises(ConfigError, match=str(p)):
             load_config(p)
 
+    @pytest.mark.parametrize("text, key", [
+        ("alignment:\n  robust_loss: tukey\n", "alignment.robust_loss"),
+        ("alignment:\n  covariance: exact\n", "alignment.covariance"),
+        ("alignment:\n  weighting: equal\n", "alignment.weighting"),
+        ("pose_graph:\n  robust_kernel: l1\n", "pose_graph.robust_kernel"),
+    ])
+    def test_unknown_choice_is_an_error_naming_the_key_and_the_choices(self, tmp_path, text, key):
+        p = tmp_path / "bad.yaml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=rf"{key}: expected one of \["):
+            load_config(p)
+
     def test_unreadable_and_invalid_files(self, tmp_path):
         with pytest.raises(ConfigError, match="cannot read"):
             load_config(tmp_path / "missing.yaml")
