@@ -195,12 +195,16 @@ def _residuals(T, p, q, cov_p, cov_q):
     return e, W, np.sqrt(np.maximum(_quadratic_form(e, W), 0.0))
 
 
+def _weighted_hessian(J, W, w):
+    """Σ Jᵀ (w W) J of Jacobians J (N, 3, 6), informations W (N, 3, 3) and weights w (N,) → ((6, 6),
+    the weighted (w W) J (N, 3, 6))."""
+    WJ = (W * w[:, None, None]) @ J
+    return J.reshape(-1, 6).T @ WJ.reshape(-1, 6), WJ
+
+
 def _normal_equations(T, p, q, cov_p, cov_q, loss, scale):
     e, W, s = _residuals(T, p, q, cov_p, cov_q)
-    W = W * robust_weights(s, loss, scale)[:, None, None]
-    J = _jacobian(T, p)
-    WJ = W @ J
-    H = J.reshape(-1, 6).T @ WJ.reshape(-1, 6)
+    H, WJ = _weighted_hessian(_jacobian(T, p), W, robust_weights(s, loss, scale))
     g = WJ.reshape(-1, 6).T @ e.reshape(-1)
     return H, g, s
 
@@ -216,12 +220,15 @@ def sandwich_covariance(T, p, q, cov_p, cov_q, loss: str, scale: float) -> np.nd
     positive definite (a redescending kernel with many residuals beyond its width).
     """
     e, W, s = _residuals(T, p, q, cov_p, cov_q)
+    return _sandwich(e, W, s, _jacobian(T, p), loss, scale)
+
+
+def _sandwich(e, W, s, J, loss: str, scale: float) -> np.ndarray:
+    """:func:`sandwich_covariance` from the residuals e, informations W, norms s and Jacobians J."""
     w = robust_weights(s, loss, scale)
     We = np.einsum("nij,nj->ni", W, e)
-    J = _jacobian(T, p)
     JtWe = np.einsum("nki,nk->ni", J, We)  # (N, 6)
-    WJ = (W * w[:, None, None]) @ J
-    H = J.reshape(-1, 6).T @ WJ.reshape(-1, 6)
+    H, _ = _weighted_hessian(J, W, w)
     curv = (influence_slope(s, loss, scale) - w) / np.maximum(s * s, 1e-300)
     A = H + (JtWe * curv[:, None]).T @ JtWe
     dof = 3 * len(s)
@@ -248,12 +255,12 @@ def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentC
         T = make_pose(R @ exp_so3(delta[:3]), T[:3, 3] + R @ delta[3:])
         if float(delta @ delta) < GN_STEP_TOL:
             break
-    H, _, s = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
-                                cfg.robust_loss, cfg.robust_scale)
+    e, W, s = _residuals(T, points_src, points_dst, cov_src, cov_dst)
+    J = _jacobian(T, points_src)
     if cfg.covariance == "sandwich":
-        cov = sandwich_covariance(T, points_src, points_dst, cov_src, cov_dst, cfg.robust_loss, cfg.robust_scale)
+        cov = _sandwich(e, W, s, J, cfg.robust_loss, cfg.robust_scale)
     elif cfg.covariance == "hessian":
-        cov = np.linalg.inv(H)
+        cov = np.linalg.inv(_weighted_hessian(J, W, robust_weights(s, cfg.robust_loss, cfg.robust_scale))[0])
     else:
         raise ValueError(f"unknown alignment covariance '{cfg.covariance}' (sandwich, hessian)")
     return T, cov, s
