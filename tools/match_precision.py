@@ -63,9 +63,10 @@ class SceneRays:
     def __init__(self, mesh_path: Path):
         import open3d as o3d
 
-        mesh = o3d.t.io.read_triangle_mesh(str(mesh_path))
+        from omnivo.mapping.map_eval import read_scene
+
         self._scene = o3d.t.geometry.RaycastingScene()
-        self._scene.add_triangles(mesh)
+        self._scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(read_scene(mesh_path)))
 
     def distance(self, T_world_cam: np.ndarray, rays_cam: np.ndarray) -> np.ndarray:
         """Hit distances (N,) m along unit rays (N, 3) of a camera at T_world_cam (inf = miss)."""
@@ -106,9 +107,10 @@ def perturb(rays: np.ndarray, sigma_px: float, erp_width: int, rng: np.random.Ge
 
 def pose_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
     """(translation error m, rotation error °) of T_est against T_true (both (4, 4))."""
-    E = np.linalg.inv(T_true) @ T_est
-    angle = np.degrees(np.arccos(np.clip((np.trace(E[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)))
-    return float(np.linalg.norm(E[:3, 3])), float(angle)
+    from omnivo.geometry.poses import relative, rotation_angle
+
+    E = relative(T_true, T_est)
+    return float(np.linalg.norm(E[:3, 3])), float(np.degrees(rotation_angle(E[:3, :3])))
 
 
 def _align_pair(ref_rays, cur_rays, s_ref, s_cur, calib, cfg, T_init):
@@ -124,6 +126,7 @@ def _align_pair(ref_rays, cur_rays, s_ref, s_cur, calib, cfg, T_init):
 
 def measure_sequence(seq_path: Path, cfg, pairs: int, noise: list[float]) -> dict:
     """Match errors and pair pose errors of one sequence (see the module docstring)."""
+    from omnivo.geometry.poses import relative, transform_points
     from omnivo.io.sequence import open_sequence
     from omnivo.vo.flow import make_flow
     from omnivo.vo.gt_depth import GroundTruthDepth
@@ -145,15 +148,14 @@ def measure_sequence(seq_path: Path, cfg, pairs: int, noise: list[float]) -> dic
         if matcher is None:
             matcher = CubemapMatcher(cfg.matching, h, w, seq.calib.fov_deg, make_flow(cfg.flow))
         m = matcher.match(matcher.view(f0.bottom), matcher.view(f1.bottom))
-        T_10 = np.linalg.inv(f1.pose_gt) @ f0.pose_gt
+        T_true = relative(f0.pose_gt, f1.pose_gt)  # T_ref_cur: frame i+1 into frame i
         t = scene.distance(f0.pose_gt, m.rays_ref)
         hit = np.isfinite(t) & (t < MAX_TRUE_DEPTH_M)
-        end = (m.rays_ref * np.where(hit, t, 1.0)[:, None]) @ T_10[:3, :3].T + T_10[:3, 3]
+        end = transform_points(relative(f1.pose_gt, f0.pose_gt), m.rays_ref * np.where(hit, t, 1.0)[:, None])
         end /= np.linalg.norm(end, axis=1, keepdims=True)
         errors.append(angle_px(m.rays_tgt[hit], end[hit], w))
         edge.append(near_depth_edge(m.rays_ref[hit], f0.depth_gt))
         s0, s1 = oracle.from_frame(f0, seq.calib), oracle.from_frame(f1, seq.calib)
-        T_true = np.linalg.inv(T_10)  # T_ref_cur: frame i+1 into frame i
         targets = {"actual": m.rays_tgt, "exact": end}
         targets.update({f"exact+{s:g}px": perturb(end, s, w, rng) for s in noise})
         for name, tgt in targets.items():
@@ -182,25 +184,25 @@ def _rmse(errs: list[tuple[float, float]], pairs: int) -> dict:
             "rotation_rmse_deg": float(np.sqrt(np.mean(a[:, 1] ** 2)))}
 
 
+def _table_rows(results: list[dict], section: str, count_key: str, cells) -> list[str]:
+    """One Markdown row per sequence and entry of ``results[…][section]`` with a non-zero ``count_key``:
+    ``| sequence | cells(label, entry) |``."""
+    return [f"| {Path(r['sequence']).name} | {cells(label, s)} |"
+            for r in results for label, s in r[section].items() if s[count_key]]
+
+
 def to_markdown(results: list[dict], argv: list[str]) -> str:
     lines = ["# Match precision against ray-cast truth", "",
              "Command: `python tools/match_precision.py " + " ".join(argv) + "`", "",
              "| sequence | keypoints | matches | median px | p75 px | p90 px | > 1 px |",
              "|---|---|---|---|---|---|---|"]
-    for r in results:
-        name = Path(r["sequence"]).name
-        for group, s in r["match_error_px"].items():
-            if s["matches"]:
-                lines.append(f"| {name} | {group.replace('_', ' ')} | {s['matches']} | {s['median']:.3f} | "
-                             f"{s['p75']:.3f} | {s['p90']:.3f} | {100 * s['share_over_1px']:.1f} % |")
+    lines += _table_rows(results, "match_error_px", "matches", lambda group, s: (
+        f"{group.replace('_', ' ')} | {s['matches']} | {s['median']:.3f} | {s['p75']:.3f} | {s['p90']:.3f} | "
+        f"{100 * s['share_over_1px']:.1f} %"))
     lines += ["", "Pair pose error (alignment with true depth, RMSE over the pairs):", "",
               "| sequence | end rays | aligned | translation mm | rotation ° |", "|---|---|---|---|---|"]
-    for r in results:
-        name = Path(r["sequence"]).name
-        for row, s in r["pair_pose_error"].items():
-            if s["aligned"]:
-                lines.append(f"| {name} | {row} | {s['aligned']}/{s['pairs']} | {s['translation_rmse_mm']:.3f} | "
-                             f"{s['rotation_rmse_deg']:.4f} |")
+    lines += _table_rows(results, "pair_pose_error", "aligned", lambda row, s: (
+        f"{row} | {s['aligned']}/{s['pairs']} | {s['translation_rmse_mm']:.3f} | {s['rotation_rmse_deg']:.4f}"))
     return "\n".join(lines) + "\n"
 
 
