@@ -48,10 +48,10 @@ class LiftedPoints:
 
 
 def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg=None,
-                 baseline: float | None = None, noise_sigmas: float = 0.0):
+                 baseline: float | None = None, noise_sigmas: float = 0.0, min_sigma: float = 0.0):
     """Bilinear depth and disparity σ of an ERP map at rays.
 
-    rays: (N, 3); depth: (H, W) m (0 = invalid); sigma: (H, W) px.
+    rays: (N, 3); depth: (H, W) m (0 = invalid); sigma: (H, W) px, floored at ``min_sigma`` where read.
     Returns (depth (N,), sigma (N,), ok (N,) bool); ``ok`` False where a neighbour is invalid or
     the neighbours straddle a depth discontinuity: their spread exceeds what a surface at
     ``MAX_INCIDENCE_DEG`` gives, plus ``noise_sigmas`` times the relative depth σ (σ_r / r, from σ_d
@@ -74,7 +74,7 @@ def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg
     corners = [(v0, u0), (v0, u1), (v0 + 1, u0), (v0 + 1, u1)]
     weights = [(1 - av) * (1 - au), (1 - av) * au, av * (1 - au), av * au]
     d = np.stack([depth[r, c] for r, c in corners])
-    s = np.stack([sigma[r, c] for r, c in corners])
+    s = np.maximum(np.stack([sigma[r, c] for r, c in corners]), min_sigma)
     ok = inside & (d > 0).all(0) & np.isfinite(d).all(0) & np.isfinite(s).all(0)
     d_min = np.where(ok, d.min(0), 1.0)
     wts = np.stack(weights)
@@ -112,8 +112,8 @@ def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, basel
          cfg: LiftingConfig = LiftingConfig(), fov_deg=None) -> LiftedPoints:
     """Lift unit rays (N, 3) with an ERP depth map (H, W) and its disparity σ map (H, W) px."""
     rays = np.asarray(rays, dtype=np.float64)
-    r, s_d, ok = sample_depth(rays, depth, np.maximum(disparity_sigma, cfg.min_disparity_sigma_px), fov_deg,
-                              baseline, cfg.edge_noise_sigmas)
+    r, s_d, ok = sample_depth(rays, depth, disparity_sigma, fov_deg, baseline, cfg.edge_noise_sigmas,
+                              cfg.min_disparity_sigma_px)
     ok &= (r >= cfg.min_depth_m) & (r <= cfg.max_depth_m)
     s_d = np.maximum(s_d, cfg.min_disparity_sigma_px)
     s_r = np.where(ok, depth_sigma(rays, np.where(ok, r, 1.0), s_d, baseline, depth.shape[0], fov_deg), np.inf)
