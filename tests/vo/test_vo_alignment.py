@@ -90,18 +90,23 @@ class TestAlign:
         assert (res.inliers & outl).sum() <= 3
         assert (res.inliers & ~outl).sum() >= 0.95 * (~outl).sum()
 
+    @staticmethod
+    def _mean_nees(seed: int, trials: int, outliers: float, **cfg) -> float:
+        """Mean NEES / 6 of ``trials`` random alignments (150 points each) with AlignmentConfig(**cfg)."""
+        rng = np.random.default_rng(seed)
+        nees = []
+        for trial in range(trials):
+            T = random_motion(rng)
+            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=outliers)
+            res = align(p, q, cp, cq, AlignmentConfig(seed=trial, **cfg))
+            d = pose_error(res.T_dst_src, T)
+            nees.append(d @ np.linalg.solve(res.covariance, d) / 6.0)
+        return float(np.mean(nees))
+
     @pytest.mark.parametrize("outliers, upper", [(0.0, 1.2), (0.2, 1.35)])
     def test_covariance_is_consistent_nees(self, outliers, upper):
         """Normalised estimation error squared / dof ≈ 1 over many trials (χ²₆ mean is 6)."""
-        rng = np.random.default_rng(10)
-        nees = []
-        for trial in range(150):
-            T = random_motion(rng)
-            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=outliers)
-            res = align(p, q, cp, cq, AlignmentConfig(seed=trial))
-            d = pose_error(res.T_dst_src, T)
-            nees.append(d @ np.linalg.solve(res.covariance, d) / 6.0)
-        mean = float(np.mean(nees))
+        mean = self._mean_nees(10, 150, outliers)
         # 150 trials: the mean of χ²₆/6 has sd ≈ 0.047.  The sandwich covariance is estimated from the
         # residuals of each trial, which adds ≈ 5 % in expectation (N / (N − 7) for a 6 × 6 scatter);
         # outliers that pass the wide inlier gate add a little more
@@ -110,15 +115,7 @@ class TestAlign:
     def test_hessian_covariance_of_a_narrow_kernel_is_conservative(self):
         """H⁻¹ of the weighted normal equations overstates the error of a Cauchy at 2σ (NEES < 1):
         the reason the sandwich is the default."""
-        rng = np.random.default_rng(11)
-        nees = []
-        for trial in range(60):
-            T = random_motion(rng)
-            p, q, cp, cq, _ = matched_points(rng, T, n=150, outlier_fraction=0.0)
-            res = align(p, q, cp, cq, AlignmentConfig(seed=trial, covariance="hessian"))
-            d = pose_error(res.T_dst_src, T)
-            nees.append(d @ np.linalg.solve(res.covariance, d) / 6.0)
-        assert 0.5 < float(np.mean(nees)) < 0.85
+        assert 0.5 < self._mean_nees(11, 60, 0.0, covariance="hessian") < 0.85
 
     def test_too_few_points_fails_cleanly(self):
         rng = np.random.default_rng(5)
