@@ -123,3 +123,28 @@ def polar_angle_rows(height: int, fov_deg=None, dtype=np.float64) -> np.ndarray:
     """θ of each row of an ERP image: (H,) numpy array."""
     _, lat = pixel_to_lonlat(np.zeros(height), np.arange(height, dtype=np.float64), 1, height, fov_deg)
     return polar_angle(lat).astype(dtype)
+
+
+def point_to_pixel_jacobian(points: np.ndarray, width: int, height: int, fov_deg=None):
+    """Index pixel coordinates of 3D points and their derivatives (numpy).
+
+    points: (N, 3) in the camera frame (any distance; not on the vertical axis x = z = 0).
+    Returns (u (N,), v (N,), J (N, 2, 3)) with ``J = ∂(u, v)/∂(x, y, z)``: from λ = atan2(x, z),
+    ∂λ/∂p = (z, 0, −x) / ρ², and φ = atan2(y, ρ), ∂φ/∂p = (−x y / ρ, ρ, −z y / ρ) / |p|²,
+    with ρ = √(x² + z²).
+    """
+    lon0, lon1, lat0, lat1 = fov_radians(fov_deg)
+    p = np.asarray(points, dtype=np.float64)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    rho2 = x * x + z * z
+    rho = np.sqrt(rho2)
+    n2 = rho2 + y * y
+    su, sv = width / (lon1 - lon0), height / (lat1 - lat0)
+    u, v = lonlat_to_pixel(np.arctan2(x, z), np.arctan2(y, rho), width, height, fov_deg)
+    J = np.zeros((len(p), 2, 3))
+    J[:, 0, 0] = su * z / rho2
+    J[:, 0, 2] = -su * x / rho2
+    J[:, 1, 0] = -sv * x * y / (rho * n2)
+    J[:, 1, 1] = sv * rho / n2
+    J[:, 1, 2] = -sv * z * y / (rho * n2)
+    return u, v, J

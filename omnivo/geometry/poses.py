@@ -69,6 +69,16 @@ def rotation_angle(R: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(c, -1.0, 1.0))
 
 
+def skew(v: np.ndarray) -> np.ndarray:
+    """Cross-product matrices: vectors (*, 3) → (*, 3, 3) with ``skew(a) @ b = a × b``."""
+    v = np.asarray(v, dtype=np.float64)
+    S = np.zeros(v.shape[:-1] + (3, 3))
+    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
+    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
+    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
+    return S
+
+
 def exp_so3(omega: np.ndarray) -> np.ndarray:
     """Rotation vectors (*, 3) (rad) → rotation matrices (*, 3, 3)."""
     w = np.asarray(omega, dtype=np.float64)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omnivo.geometry.poses import exp_so3, make_pose
+from omnivo.geometry.poses import exp_so3, make_pose, skew
 from .config import AlignmentConfig
 
 MIN_SAMPLE_AREA = 1e-4
@@ -173,19 +173,10 @@ def ransac_kabsch(points_src: np.ndarray, points_dst: np.ndarray, information: n
     return best_T, best_inl
 
 
-def _skew(v: np.ndarray) -> np.ndarray:
-    """(N, 3) → (N, 3, 3) cross-product matrices."""
-    S = np.zeros(v.shape[:-1] + (3, 3))
-    S[..., 0, 1], S[..., 0, 2] = -v[..., 2], v[..., 1]
-    S[..., 1, 0], S[..., 1, 2] = v[..., 2], -v[..., 0]
-    S[..., 2, 0], S[..., 2, 1] = -v[..., 1], v[..., 0]
-    return S
-
-
 def _jacobian(T, p):
     """∂(R p + t)/∂(ω, v) for the right perturbation T · Exp(δ): (N, 3, 6)."""
     R = T[:3, :3]
-    return np.concatenate([R @ _skew(p), np.broadcast_to(-R, p.shape[:1] + (3, 3))], axis=-1)
+    return np.concatenate([R @ skew(p), np.broadcast_to(-R, p.shape[:1] + (3, 3))], axis=-1)
 
 
 def _residuals(T, p, q, cov_p, cov_q):

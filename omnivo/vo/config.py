@@ -135,6 +135,49 @@ class AlignmentConfig:
 
 
 @dataclass
+class PhotometricConfig:
+    """Direct photometric refinement of each alignment (:mod:`omnivo.vo.photometric`): the
+    reference frame's high-gradient pixels, lifted with its depth, are warped into the current
+    frame's ERP image and the pose (plus an affine brightness change) is refined by robust
+    Gauss-Newton from the 3D–3D result."""
+
+    enabled: bool = True
+    """Refine (False = the 3D–3D alignment alone, as in the paper)."""
+    blur_sigma_px: float = 1.0
+    """Gaussian smoothing (ERP pixels) of the grey images (float, not quantised)."""
+    cell_px: int = 6
+    """One pixel per cell of this size (ERP pixels): the strongest gradient in the cell."""
+    min_gradient: float = 2.0
+    """Minimum gradient magnitude (grey levels per pixel, images in [0, 255])."""
+    max_abs_lat_deg: float = 80.0
+    """Pixels nearer the poles than this are not used (the ERP is singular there)."""
+    max_depth_spread: float = 0.05
+    """A pixel whose depth neighbourhood (``edge_window_px``) spreads more than this fraction of its
+    depth (plus ``depth_noise_sigmas`` relative depth σ) is near a depth edge and is not used."""
+    edge_window_px: int = 3
+    """Side of that neighbourhood (near an occluding edge the smoothed grey value mixes two surfaces
+    that move differently; 7 leaves too few pixels in cluttered scenes: 275 in a chaotic render)."""
+    depth_noise_sigmas: float = 3.0
+    """Stereo noise allowed in that spread, in relative depth σ (σ_r / r)."""
+    iterations: int = 4
+    """Gauss-Newton iterations (fewer when the step is small; from the 3D–3D result it converges in
+    two or three, and 3 or 10 give the same trajectories on the tuning renders)."""
+    robust_scale: float = 2.0
+    """Cauchy kernel width in units of the residual σ."""
+    min_noise_grey: float = 0.5
+    """Floor of the image noise σ (grey levels); the σ itself is estimated from the residuals."""
+    max_correction_m: float = 0.05
+    """A refinement that moves the translation more than this from the 3D–3D result is rejected …"""
+    max_correction_deg: float = 1.0
+    """… or the rotation more than this."""
+    min_points: int = 300
+    """Fewer usable pixels: the 3D–3D result is kept."""
+    covariance_scale: float = 1.0
+    """Factor on the sandwich covariance (neighbouring pixels' residuals are correlated by the
+    smoothing and the interpolation, which the per-pixel covariance ignores)."""
+
+
+@dataclass
 class KeyframeConfig:
     """When the current frame becomes the new keyframe, and the extra edges."""
 
@@ -218,6 +261,7 @@ class OdometryConfig:
     matching: MatchingConfig = field(default_factory=MatchingConfig)
     lifting: LiftingConfig = field(default_factory=LiftingConfig)
     alignment: AlignmentConfig = field(default_factory=AlignmentConfig)
+    photometric: PhotometricConfig = field(default_factory=PhotometricConfig)
     keyframes: KeyframeConfig = field(default_factory=KeyframeConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     pose_graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)

@@ -13,16 +13,19 @@ from omnivo.stereo import StereoResult
 from .config import KeyframeConfig
 from .lifting import LiftedPoints
 from .matching import FaceView
+from .photometric import PhotometricFrame
 
 
 @dataclass
 class TrackedView:
-    """A frame prepared for tracking: its cubemap view, stereo and lifted keypoints."""
+    """A frame prepared for tracking: its cubemap view, stereo, lifted keypoints and (with the
+    photometric refinement) its ERP image maps and selected pixels."""
 
     index: int
     view: FaceView
     stereo: StereoResult
     lifted: LiftedPoints
+    photo: PhotometricFrame | None = None
 
     @property
     def usable_points(self) -> int:

@@ -26,6 +26,7 @@ from .gt_depth import stereo_for_frame
 from .keyframes import KeyframeSelector, TrackedView
 from .lifting import lift
 from .matching import CubemapMatcher, Matches
+from .photometric import PhotometricResult, PixelTables, prepare_frame, refine
 from .pose_graph import PoseGraph
 
 CV_GATE_FACTOR = 3.0
@@ -46,6 +47,9 @@ class Edge:
     lifted: np.ndarray
     """(M,) bool: both ends of the match have usable 3D points."""
     alignment: AlignmentResult
+    photometric: PhotometricResult | None = None
+    """The photometric refinement (None when off or not attempted); when it succeeded, its pose
+    and covariance are the alignment's."""
 
     @property
     def inlier_flags(self) -> np.ndarray:
@@ -151,6 +155,7 @@ class Odometry:
         self.keyframes = KeyframeSelector(config.keyframes)
         self.flow = make_flow(config.flow)
         self.matcher: CubemapMatcher | None = None
+        self._photo_tables: PixelTables | None = None
         self._rng = np.random.default_rng(config.alignment.seed)
         self._indices: list[int] = []
         self._timestamps: list[float] = []
@@ -173,11 +178,18 @@ class Odometry:
         if self.matcher is None:
             h, w = bottom.shape[:2]
             self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.calib.fov_deg, self.flow)
+            if self.cfg.photometric.enabled:
+                self._photo_tables = PixelTables(h, w, self.calib.fov_deg, self.cfg.photometric.max_abs_lat_deg)
         with timer("keypoints"):
             view = self.matcher.view(bottom)
         with timer("lift"):
             lifted = self._lift(view.kp_rays, stereo)
-        return TrackedView(frame.index, view, stereo, lifted), top, bottom
+        photo = None
+        if self.cfg.photometric.enabled:
+            with timer("photometric"):
+                photo = prepare_frame(bottom, stereo, self.calib.baseline, self.cfg.photometric,
+                                      self.calib.fov_deg, self.cfg.lifting.min_disparity_sigma_px, self._photo_tables)
+        return TrackedView(frame.index, view, stereo, lifted, photo), top, bottom
 
     def stereo_of(self, frame) -> StereoResult:
         """The stereo result of a frame with this tracker's backend (to compute it ahead, e.g. in a
@@ -202,7 +214,14 @@ class Odometry:
         with timer("align"):
             res = align(tgt.points[src_i], ref.lifted.points[ref_i], tgt.covariances[src_i],
                         ref.lifted.covariances[ref_i], self.cfg.alignment, T_ref_cur_init, self._rng)
-        return Edge(ref.index, m, ok, res)
+        photo = None
+        if res.success and ref.photo is not None and cur.photo is not None:
+            with timer("photometric"):
+                photo = refine(ref.photo, cur.photo, res.T_dst_src, self.cfg.photometric, self.calib.fov_deg,
+                               res.covariance)
+            if photo.success:
+                res.T_dst_src, res.covariance = photo.T_dst_src, photo.covariance
+        return Edge(ref.index, m, ok, res, photo)
 
     def _pose_of(self, index: int) -> np.ndarray:
         return self.graph.pose(index)
@@ -238,6 +257,8 @@ class Odometry:
             c.update(matches=len(m), dropped_border=m.dropped_border, reprojected=m.reprojected,
                      fb_rejected=m.fb_rejected,
                      matches_lifted=int(edge.lifted.sum()), inliers=edge.alignment.num_inliers)
+            if edge.photometric is not None:
+                c.update(photometric_pixels=edge.photometric.num_points if edge.photometric.success else 0)
         return c
 
     def _start(self, frame, cur: TrackedView, top, bottom) -> FrameResult:

@@ -15,6 +15,7 @@ from omnivo.geometry.erp import (
     lonlat_to_ray,
     pixel_to_lonlat,
     pixel_to_ray,
+    point_to_pixel_jacobian,
     polar_angle,
     polar_angle_rows,
     ray_grid,
@@ -156,6 +157,43 @@ class TestRayToPixel:
     def test_outside_partial_fov_is_outside_the_image(self):
         u, v = ray_to_pixel(np.array([0.0, 0.0, -1.0]), 100, 50, PARTIAL_FOV)   # λ = π, not seen
         assert u > 99.5
+
+
+class TestPointToPixelJacobian:
+    @pytest.mark.parametrize("fov", [None, PARTIAL_FOV])
+    def test_pixel_is_ray_to_pixel_at_any_distance(self, fov):
+        rng = np.random.default_rng(0)
+        p = rng.normal(size=(50, 3)) * rng.uniform(0.1, 30.0, size=(50, 1))
+        u, v, _ = point_to_pixel_jacobian(p, 64, 32, fov)
+        ur, vr = ray_to_pixel(p / np.linalg.norm(p, axis=1, keepdims=True), 64, 32, fov)
+        np.testing.assert_allclose(u, ur, atol=1e-12)
+        np.testing.assert_allclose(v, vr, atol=1e-12)
+
+    @pytest.mark.parametrize("fov", [None, PARTIAL_FOV])
+    def test_matches_central_differences(self, fov):
+        rng = np.random.default_rng(1)
+        p = rng.normal(size=(40, 3)) * 3.0
+        p = p[np.hypot(p[:, 0], p[:, 2]) > 0.3]   # away from the vertical axis
+        _, _, J = point_to_pixel_jacobian(p, 512, 256, fov)
+        h = 1e-6
+        for k in range(3):
+            dp = np.zeros(3)
+            dp[k] = h
+            up, vp, _ = point_to_pixel_jacobian(p + dp, 512, 256, fov)
+            um, vm, _ = point_to_pixel_jacobian(p - dp, 512, 256, fov)
+            np.testing.assert_allclose(J[:, 0, k], (up - um) / (2 * h), rtol=1e-5, atol=1e-6)
+            np.testing.assert_allclose(J[:, 1, k], (vp - vm) / (2 * h), rtol=1e-5, atol=1e-6)
+
+    def test_moving_along_the_ray_does_not_move_the_pixel(self):
+        p = np.array([[1.0, -0.5, 2.0], [-3.0, 2.0, -1.0]])
+        _, _, J = point_to_pixel_jacobian(p, 512, 256)
+        np.testing.assert_allclose(np.einsum("nij,nj->ni", J, p), 0.0, atol=1e-12)
+
+    def test_known_value_at_the_centre_column(self):
+        # a point 2 m ahead: one pixel is 2π/512 rad, so a 1 cm step right moves u by 0.005·512/(2π)
+        _, _, J = point_to_pixel_jacobian(np.array([[0.0, 0.0, 2.0]]), 512, 256)
+        assert J[0, 0, 0] == pytest.approx(512 / (2 * math.pi) / 2.0)
+        assert J[0, 1, 1] == pytest.approx(256 / math.pi / 2.0)     # y down = v grows
 
 
 class TestGrids:

@@ -16,6 +16,7 @@ from omnivo.geometry.poses import (
     pose_to_quat,
     relative,
     rotation_angle,
+    skew,
     transform_points,
 )
 
@@ -117,6 +118,14 @@ class TestSo3:
         np.testing.assert_allclose(exp_so3([math.pi / 2, 0.0, 0.0]) @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-15)
         assert rotation_angle(np.eye(3)) == pytest.approx(0.0)
         assert rotation_angle(np.diag([1.0, -1.0, -1.0])) == pytest.approx(math.pi)
+
+
+class TestSkew:
+    def test_is_the_cross_product_batched(self):
+        rng = np.random.default_rng(3)
+        a, b = rng.normal(size=(2, 4, 5, 3))
+        np.testing.assert_allclose(np.einsum("...ij,...j->...i", skew(a), b), np.cross(a, b), atol=1e-12)
+        np.testing.assert_allclose(skew(a), -np.swapaxes(skew(a), -1, -2))
 
 
 class TestEulerRigRotation:

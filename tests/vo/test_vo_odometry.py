@@ -5,7 +5,7 @@ import pytest
 
 from omnivo.geometry.poses import invert, relative, rotation_angle
 from omnivo.io.calib import Calib
-from omnivo.vo.config import KeyframeConfig, OdometryConfig
+from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
 from omnivo.vo.gt_depth import GroundTruthDepth
 from omnivo.vo.odometry import STATUS_INIT, STATUS_LOST, STATUS_TRACKED, Odometry
 
@@ -85,6 +85,19 @@ class TestOdometryWithGroundTruthDepth:
         assert set(r.timings) >= {"stereo", "keypoints", "flow", "align", "graph", "track"}
         line = r.to_json()
         assert line["status"] == STATUS_TRACKED and "timings_ms" in line and "dropped_border" in line
+
+
+class TestPhotometricRefinement:
+    def test_refinement_lowers_the_errors(self, sequence, tracked):
+        """On the box room (128×256) the refinement lowers RTE 0.59 → 0.34 mm, RRE 0.020 → 0.012°."""
+        gt, frames = sequence
+        results, with_photo = tracked
+        assert all(r.counts["photometric_pixels"] > 300 for r in results[1:])
+        _, without = track(frames, OdometryConfig(photometric=PhotometricConfig(enabled=False)))
+        rte_on, rre_on = rpe(with_photo.poses, gt)
+        rte_off, rre_off = rpe(without.poses, gt)
+        assert rte_on < 0.75 * rte_off and rre_on < 0.8 * rre_off, (rte_on, rte_off, rre_on, rre_off)
+        assert position_error(with_photo.poses, gt) < position_error(without.poses, gt)
 
 
 class TestTrackingFailure:
