@@ -188,12 +188,15 @@ def _linearise(T, gain, bias, ref: PhotometricFrame, stack, fov_deg, wrap, max_l
     h, w = stack.shape[:2]
     u, v, Jpi = point_to_pixel_jacobian(Y, w, h, fov_deg)
     vals, inside = sample_bilinear(stack, u, v, wrap)
-    lat_ok = np.abs(Y[:, 1]) <= math.sin(max_lat) * np.linalg.norm(Y, axis=1)
+    lat_ok = Y[:, 1] ** 2 <= math.sin(max_lat) ** 2 * np.einsum("ni,ni->n", Y, Y)
     idx = np.nonzero(inside & lat_ok)[0]
     vals, Jpi, Y = vals[idx], Jpi[idx], Y[idx]
-    gJ = np.einsum("ni,nij->nj", vals[:, 1:3], Jpi)           # ∂I/∂Y (n, 3)
+    gJ = vals[:, 1:2] * Jpi[:, 0] + vals[:, 2:3] * Jpi[:, 1]   # ∂I/∂Y (n, 3)
     J = np.empty((len(idx), NUM_PARAMS))
-    J[:, :3] = np.cross(gJ, Y)                               # Y(δ) ≈ Y + [Y]× ω − v; gJ [Y]× = gJ × Y
+    # Y(δ) ≈ Y + [Y]× ω − v, and gJ [Y]× = gJ × Y
+    J[:, 0] = gJ[:, 1] * Y[:, 2] - gJ[:, 2] * Y[:, 1]
+    J[:, 1] = gJ[:, 2] * Y[:, 0] - gJ[:, 0] * Y[:, 2]
+    J[:, 2] = gJ[:, 0] * Y[:, 1] - gJ[:, 1] * Y[:, 0]
     J[:, 3:6] = -gJ
     J[:, 6] = -ref.intensity[idx]
     J[:, 7] = -1.0
