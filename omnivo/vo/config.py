@@ -159,9 +159,9 @@ class PhotometricConfig:
     that move differently; 7 leaves too few pixels in cluttered scenes: 275 in a chaotic render)."""
     depth_noise_sigmas: float = 3.0
     """Stereo noise allowed in that spread, in relative depth σ (σ_r / r)."""
-    iterations: int = 3
-    """Gauss-Newton iterations (fewer when the step is small; from the 3D–3D result it converges in
-    two or three: 3, 4 and 10 give the same RTE / RRE on the tuning renders)."""
+    iterations: int = 2
+    """Gauss-Newton iterations (fewer when the step is small): from the 3D–3D result it converges in
+    two; 2, 3, 4 and 10 give the same RTE / RRE on the tuning renders (seeds 21, 23, 24)."""
     robust_scale: float = 2.0
     """Cauchy kernel width in units of the residual σ."""
     min_noise_grey: float = 0.5
