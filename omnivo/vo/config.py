@@ -173,8 +173,9 @@ class PhotometricConfig:
     min_points: int = 300
     """Fewer usable pixels: the 3D–3D result is kept."""
     covariance_scale: float = 1.0
-    """Factor on the sandwich covariance (neighbouring pixels' residuals are correlated by the
-    smoothing and the interpolation, which the per-pixel covariance ignores)."""
+    """Factor on the photometric sandwich covariance before it is fused with the 3D–3D one (its
+    relative weight; tuning renders, seeds 21 / 23 / 24: 0.5, 1, 2.5, 5 gave an outdoor gt-depth RTE
+    of 2.3, 2.4, 2.7, 3.0 mm and sgbm 3.5, 3.4, 3.6, 3.8 mm)."""
 
 
 @dataclass
