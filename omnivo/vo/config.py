@@ -147,6 +147,11 @@ class PhotometricConfig:
     """Gaussian smoothing (ERP pixels) of the grey images (float, not quantised)."""
     cell_px: int = 6
     """One pixel per cell of this size (ERP pixels): the strongest gradient in the cell."""
+    max_points: int = 1500
+    """At most this many pixels, the strongest gradients among the cells' best (0 = no limit): fewer
+    pixels to warp in cluttered scenes (2800 in a chaotic render), and on the tuning renders 1500 was
+    as accurate as no limit (indoor sgbm RTE 0.5 against 0.7 mm; 1000 and 700: 0.5 mm indoors but
+    chaotic 1.3 / 1.4 against 1.2 mm)."""
     min_gradient: float = 2.0
     """Minimum gradient magnitude (grey levels per pixel, images in [0, 255])."""
     max_abs_lat_deg: float = 80.0

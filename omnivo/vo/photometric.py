@@ -145,6 +145,9 @@ def prepare_frame(rgb: np.ndarray, stereo, baseline: float, cfg: PhotometricConf
     sig_d = np.maximum(stereo.uncertainty, min_disparity_sigma_px)
     score = _selection_score(stack, stereo.depth, stereo.disparity, sig_d, cfg) * tables.lat_ok
     rows, cols = _best_per_cell(score, cfg.cell_px)
+    if cfg.max_points and len(rows) > cfg.max_points:
+        best = np.argpartition(-score[rows, cols], cfg.max_points - 1)[:cfg.max_points]
+        rows, cols = rows[best], cols[best]
     rays = tables.rays[rows, cols]
     r = stereo.depth[rows, cols].astype(np.float64)
     s_r = depth_sigma(rays, r, sig_d[rows, cols].astype(np.float64), baseline, h, fov_deg)

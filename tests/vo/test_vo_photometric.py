@@ -89,6 +89,23 @@ class TestSelection:
         np.testing.assert_allclose(np.linalg.norm(f.points, axis=1),
                                    depth[np.rint(v).astype(int), np.rint(u).astype(int)], rtol=1e-5)
 
+    def test_at_most_max_points_the_strongest(self, room_pair):
+        img0, d0, *_ = room_pair
+
+        def pixels_and_gradients(f):
+            u, v = ray_to_pixel(f.rays, W, H)
+            r, c = np.rint(v).astype(int), np.rint(u).astype(int)
+            return r * W + c, np.hypot(f.stack[r, c, 1], f.stack[r, c, 2])
+
+        full = prepare_frame(img0, stereo_of(d0), B, PhotometricConfig(max_points=0))
+        capped = prepare_frame(img0, stereo_of(d0), B, PhotometricConfig(max_points=300))
+        assert full.num_points > 600 and capped.num_points == 300
+        pix_full, grad_full = pixels_and_gradients(full)
+        pix_capped, grad_capped = pixels_and_gradients(capped)
+        kept = np.isin(pix_full, pix_capped)
+        assert kept.sum() == 300                       # a subset of the cells' best pixels …
+        assert grad_capped.min() >= grad_full[~kept].max() - 1e-4   # … with the strongest gradients
+
     def test_tables_are_optional(self, room_pair):
         img0, d0, *_ = room_pair
         cfg = PhotometricConfig()
