@@ -85,6 +85,14 @@ def exp_so3(omega: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(w.shape[:-1] + (3, 3))
 
 
+def retract(T: np.ndarray, delta: np.ndarray) -> np.ndarray:
+    """T · Exp(δ) for a pose T (4, 4) and a tangent step δ = (ω, v) (6,) with the translation part
+    taken to first order: R ← R Exp(ω), t ← t + R v (the Gauss-Newton update of the right
+    perturbation, as GTSAM's Pose3 retract)."""
+    R = T[:3, :3]
+    return make_pose(R @ exp_so3(delta[:3]), T[:3, 3] + R @ delta[3:6])
+
+
 def log_so3(R: np.ndarray) -> np.ndarray:
     """Rotation matrices (*, 3, 3) → rotation vectors (*, 3)."""
     R = np.asarray(R, dtype=np.float64)

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omnivo.geometry.poses import exp_so3, make_pose, skew
+from omnivo.geometry.poses import make_pose, retract, skew
 from .config import AlignmentConfig
 
 MIN_SAMPLE_AREA = 1e-4
@@ -224,6 +224,13 @@ def _sandwich(e, W, s, J, loss: str, scale: float) -> np.ndarray:
     A = H + (JtWe * curv[:, None]).T @ JtWe
     dof = 3 * len(s)
     B = (JtWe * (w * w)[:, None]).T @ JtWe * (dof / max(dof - 6, 1))
+    return sandwich_product(A, B, H)
+
+
+def sandwich_product(A: np.ndarray, B: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """A⁻¹ B A⁻¹ᵀ of an M-estimator (A the exact Hessian of the robust cost, B the gradients'
+    scatter), with the weighted normal equations H as A where A is not positive definite (a
+    redescending kernel with many residuals beyond its width).  (k, k) each → (k, k)."""
     if np.linalg.eigvalsh(0.5 * (A + A.T))[0] <= 1e-9 * np.trace(H):
         A = H
     A_inv = np.linalg.inv(A)
@@ -242,8 +249,7 @@ def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentC
         H, g, _ = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
                                     cfg.robust_loss, cfg.robust_scale)
         delta = -np.linalg.solve(H, g)
-        R = T[:3, :3]
-        T = make_pose(R @ exp_so3(delta[:3]), T[:3, 3] + R @ delta[3:])
+        T = retract(T, delta)
         if float(delta @ delta) < GN_STEP_TOL:
             break
     e, W, s = _residuals(T, points_src, points_dst, cov_src, cov_dst)

@@ -25,8 +25,8 @@ import cv2
 import numpy as np
 
 from omnivo.geometry.erp import is_full_sphere, point_to_pixel_jacobian, ray_grid
-from omnivo.geometry.poses import exp_so3, invert, make_pose, rotation_angle
-from .alignment import GN_STEP_TOL, influence_slope, robust_weights
+from omnivo.geometry.poses import invert, retract, rotation_angle
+from .alignment import GN_STEP_TOL, influence_slope, robust_weights, sandwich_product
 from .config import PhotometricConfig
 from .lifting import depth_sigma
 
@@ -223,15 +223,13 @@ def _sandwich(z, Jz, scale: float) -> np.ndarray:
     A = (Jz * influence_slope(s, ROBUST_LOSS, scale)[:, None]).T @ Jz
     n = len(z)
     B = (Jz * ((w * z) ** 2)[:, None]).T @ Jz * (n / max(n - NUM_PARAMS, 1))
-    if np.linalg.eigvalsh(0.5 * (A + A.T))[0] <= 1e-9 * np.trace(H):
-        A = H
-    A_inv = np.linalg.inv(A)
-    return A_inv @ B @ A_inv.T
+    return sandwich_product(A, B, H)
 
 
 def _tangent(T0: np.ndarray, T: np.ndarray) -> np.ndarray:
     """δ = (ω, v) with T = T0 · Exp(δ) (to first order in the translation part), (6,); the rotation
-    vector in closed form (the refinement's corrections are small, far from θ = π)."""
+    vector in closed form rather than with ``geometry.poses.log_so3`` (scipy: 0.2 ms a call, once per
+    iteration; the corrections are small, far from θ = π)."""
     D = invert(T0) @ T
     R = D[:3, :3]
     theta = math.acos(min(1.0, max(-1.0, 0.5 * (np.trace(R) - 1.0))))
@@ -268,11 +266,12 @@ def refine(ref: PhotometricFrame, cur: PhotometricFrame, T_ref_cur_init: np.ndar
             H[:6, :6] += P
             g[:6] += P @ _tangent(T0, T)
         delta = -np.linalg.solve(H, g)
-        R = T[:3, :3]
-        T = make_pose(R @ exp_so3(delta[:3]), T[:3, 3] + R @ delta[3:6])
+        T = retract(T, delta[:6])
         gain, bias = gain + delta[6], bias + delta[7]
         if float(delta[:6] @ delta[:6]) < GN_STEP_TOL:
-            break  # the last linearisation holds at the (barely moved) solution: it gives the covariance
+            break
+    # the covariance is that of the last linearisation, taken before the last step (not re-linearised
+    # at the final pose: one step from the 3D-3D result is a fraction of a pixel)
     D = invert(T0) @ T
     dt, dr = float(np.linalg.norm(D[:3, 3])), math.degrees(float(rotation_angle(D[:3, :3])))
     if dt > cfg.max_correction_m or dr > cfg.max_correction_deg:

@@ -15,6 +15,7 @@ from omnivo.geometry.poses import (
     pose_from_quat,
     pose_to_quat,
     relative,
+    retract,
     rotation_angle,
     skew,
     transform_points,
@@ -118,6 +119,15 @@ class TestSo3:
         np.testing.assert_allclose(exp_so3([math.pi / 2, 0.0, 0.0]) @ [0.0, 1.0, 0.0], [0.0, 0.0, 1.0], atol=1e-15)
         assert rotation_angle(np.eye(3)) == pytest.approx(0.0)
         assert rotation_angle(np.diag([1.0, -1.0, -1.0])) == pytest.approx(math.pi)
+
+
+class TestRetract:
+    def test_is_composition_with_the_step(self):
+        rng = np.random.default_rng(4)
+        T = make_pose(exp_so3(rng.normal(size=3)), rng.normal(size=3))
+        delta = rng.normal(size=6) * 0.1
+        np.testing.assert_allclose(retract(T, delta), T @ make_pose(exp_so3(delta[:3]), delta[3:]), atol=1e-12)
+        np.testing.assert_allclose(retract(T, np.zeros(6)), T, atol=1e-15)
 
 
 class TestSkew:
