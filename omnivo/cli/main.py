@@ -11,7 +11,7 @@ from omnivo import __version__
 from omnivo.errors import OmnivoError
 
 COMMANDS: tuple[str, ...] = (
-    "demo", "run", "eval", "eval_map", "info", "stereo", "eval_stereo", "synth",
+    "demo", "run", "eval", "eval_map", "info", "calibrate", "stereo", "eval_stereo", "synth",
     "normals", "eval_normals", "train",
 )
 """Subcommand modules under omnivo.cli, in the order ``omnivo --help`` lists them."""

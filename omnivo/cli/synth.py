@@ -51,6 +51,11 @@ def register(subparsers) -> None:
     ps.add_argument("--jpeg-quality", type=int, default=None, help="store images as JPEG of this quality")
     ps.add_argument("--no-depth", action="store_true", help="do not write depth/")
     ps.add_argument("--no-extras", action="store_true", help="do not write gt_disparity/ and normals/")
+    ps.add_argument("--top-rotation", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("ROLL", "PITCH", "YAW"),
+                    help="non-ideal rig: the top camera turned by these degrees (the true extrinsics go into "
+                         "calib.yaml's rig: block)")
+    ps.add_argument("--top-offset", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Z"),
+                    help="non-ideal rig: the top camera centre off the vertical by X, Z metres")
     _common(ps, "indoor")
     ps.set_defaults(func=run_sequence)
 
@@ -92,6 +97,7 @@ def run_sequence(args) -> int:
     traj = dataclasses.replace(TrajectoryConfig(), speed=args.speed, fps=args.fps)
     cfg = SequenceConfig(frames=args.frames, layout=args.layout, seed=args.seed, baseline=args.baseline,
                          depth=not args.no_depth, extras=not args.no_extras, jpeg_quality=args.jpeg_quality,
+                         top_rotation_deg=tuple(args.top_rotation), top_offset_m=tuple(args.top_offset),
                          render=RenderConfig(width=w, height=h), trajectory=traj)
     res = generate_sequence(args.out, cfg, workers=args.workers, overwrite=args.overwrite, command=_command_line())
     print(f"{res.frames} frames ({res.scene_kind}) in {res.root}; mean speed {res.mean_speed:.2f} m/s; "

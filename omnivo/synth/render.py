@@ -428,9 +428,7 @@ def pair_ground_truth(scene, rig: Rig, bottom: View, cfg: RenderConfig) -> dict:
 
 def render_views(scene, rig: Rig, cfg: RenderConfig) -> tuple[View, View]:
     """(bottom, top) views of a rig, rendered in one batch."""
-    T_top = rig.T_world_cam.copy()
-    T_top[:3, 3] = rig.top_center
-    bottom, top = render_cameras(scene, np.stack([rig.T_world_cam, T_top]), cfg)
+    bottom, top = render_cameras(scene, np.stack([rig.T_world_cam, rig.T_world_top]), cfg)
     return bottom, top
 
 

@@ -26,18 +26,37 @@ MAX_BACK_FACE_SHARE = 0.1
 
 @dataclass(frozen=True)
 class Rig:
-    """Bottom camera pose T_world_cam (4, 4) and baseline (m)."""
+    """Bottom camera pose T_world_cam (4, 4) and baseline (m).
+
+    R_bottom_top (3, 3), t_bottom_top (3,): a non-ideal rig's top camera in the bottom camera
+    frame (CONVENTIONS.md "Real rigs"); None = the ideal rig (identity, (0, −baseline, 0)).
+    """
 
     T_world_cam: np.ndarray
     baseline: float
+    R_bottom_top: np.ndarray | None = None
+    t_bottom_top: np.ndarray | None = None
 
     @property
     def bottom_center(self) -> np.ndarray:
         return self.T_world_cam[:3, 3].copy()
 
     @property
+    def _t_bottom_top(self) -> np.ndarray:
+        return np.array([0.0, -self.baseline, 0.0]) if self.t_bottom_top is None else np.asarray(self.t_bottom_top)
+
+    @property
     def top_center(self) -> np.ndarray:
-        return self.T_world_cam[:3, 3] + self.T_world_cam[:3, :3] @ np.array([0.0, -self.baseline, 0.0])
+        return self.T_world_cam[:3, 3] + self.T_world_cam[:3, :3] @ self._t_bottom_top
+
+    @property
+    def T_world_top(self) -> np.ndarray:
+        """(4, 4) pose of the top camera."""
+        T = self.T_world_cam.copy()
+        if self.R_bottom_top is not None:
+            T[:3, :3] = self.T_world_cam[:3, :3] @ np.asarray(self.R_bottom_top)
+        T[:3, 3] = self.top_center
+        return T
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..io.calib import Calib
+from ..geometry.poses import euler_rig_rotation
+from ..io.calib import Calib, RigExtrinsics
 from ..io.images import read_rgb
 from ..io.sequence import SequenceWriter
 from .materials import SRGB_GAMMA, albedo
@@ -66,6 +67,13 @@ class SequenceConfig:
     """Write gt_disparity/ and normals/ per frame."""
     jpeg_quality: int | None = None
     """Store images as JPEG of this quality (1–100) instead of PNG."""
+    top_rotation_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    """A non-ideal rig: the top camera turned by (roll, pitch, yaw) degrees against the bottom one
+    (``geometry.poses.euler_rig_rotation``)."""
+    top_offset_m: tuple[float, float] = (0.0, 0.0)
+    """A non-ideal rig: the top camera centre moved by (x, z) metres off the vertical, keeping its
+    distance ``baseline``.  A non-ideal rig writes its true extrinsics as calib.yaml's ``rig:``
+    block and no gt_disparity/ (disparity is defined for the rectified pair only)."""
     render: RenderConfig = field(default_factory=RenderConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
 
@@ -96,6 +104,17 @@ def check_sequence_config(cfg: SequenceConfig, workers: int = 1) -> None:
     if workers < 1:
         raise InputError(f"--workers must be ≥ 1, got {workers}")
     check_size(cfg.render.width, cfg.render.height, cfg.render.fov_deg)
+    if np.hypot(*cfg.top_offset_m) >= cfg.baseline / 2:
+        raise InputError(f"--top-offset {cfg.top_offset_m} must be shorter than half the baseline ({cfg.baseline} m)")
+
+
+def rig_extrinsics(cfg: SequenceConfig) -> tuple[np.ndarray, np.ndarray] | None:
+    """(R_bottom_top, t_bottom_top) of a non-ideal rig, None for the ideal one."""
+    if not any(cfg.top_rotation_deg) and not any(cfg.top_offset_m):
+        return None
+    x, z = cfg.top_offset_m
+    t = np.array([x, -np.sqrt(cfg.baseline ** 2 - x * x - z * z), z])
+    return euler_rig_rotation(*cfg.top_rotation_deg), t
 
 
 @dataclass
@@ -130,7 +149,7 @@ def plan_sequence(cfg: SequenceConfig) -> Plan:
 
 def render_frame(cfg: SequenceConfig, plan: Plan, i: int) -> dict:
     """Frame i: top/bottom uint8 RGB and the bottom camera's ground truth (see ``pair_ground_truth``)."""
-    rig = Rig(plan.trajectory.poses[i], cfg.baseline)
+    rig = Rig(plan.trajectory.poses[i], cfg.baseline, *(rig_extrinsics(cfg) or (None, None)))
     bottom, top = render_views(plan.scene, rig, cfg.render)
     rng = seeded_rng(cfg.seed, FRAME_STREAM, i)
     out = {"bottom": camera_image(bottom.radiance, plan.scale, plan.cameras[0], rng),
@@ -202,6 +221,9 @@ def config_from_settings(settings: dict) -> SequenceConfig:
     if r.get("fov_deg") is not None:
         r["fov_deg"] = tuple(r["fov_deg"])
     traj = TrajectoryConfig(**s.pop("trajectory"))
+    for key in ("top_rotation_deg", "top_offset_m"):
+        if key in s:
+            s[key] = tuple(s[key])
     return SequenceConfig(render=RenderConfig(**r), trajectory=traj, **s)
 
 
@@ -224,9 +246,11 @@ def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, o
     plan = _cached_plan(render_cfg)
     tasks = [_Task(render_cfg, tuple(range(k, min(k + FRAMES_PER_TASK, cfg.frames))))
              for k in range(0, cfg.frames, FRAMES_PER_TASK)]
+    extrinsics = rig_extrinsics(cfg)
     calib = Calib(baseline=cfg.baseline, fov_deg=cfg.render.fov_deg, fps=cfg.trajectory.fps,
                   name=f"omnivo-synth-{plan.scene.kind}-seed{cfg.seed}",
-                  notes=command or "made by omnivo synth sequence")
+                  notes=command or "made by omnivo synth sequence",
+                  rig=None if extrinsics is None else RigExtrinsics(extrinsics[0].tolist(), extrinsics[1].tolist()))
     traj = plan.trajectory
     with SequenceWriter(root, calib, overwrite=overwrite) as writer:
         i = 0
@@ -234,6 +258,8 @@ def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, o
             for f in frames:
                 extras = {"gt_disparity": f["disparity"], "normals": f["normals"].astype(np.float16)} \
                     if cfg.extras else None
+                if extras is not None and extrinsics is not None:
+                    del extras["gt_disparity"]
                 writer.add(f["top"], f["bottom"], timestamp=float(traj.timestamps[i]), pose=traj.poses[i],
                            depth=f["depth"] if cfg.depth else None, extras=extras)
                 i += 1

@@ -95,3 +95,57 @@ class TestCalib:
         calib = Calib(1, [-180, 180, -90, 90], 10)
         assert calib.fov_deg == (-180.0, 180.0, -90.0, 90.0) and isinstance(calib.baseline, float)
         assert math.isclose(calib.fps, 10.0)
+
+
+TURNED = [[0.9998477, -0.0174524, 0.0], [0.0174524, 0.9998477, 0.0], [0.0, 0.0, 1.0]]
+"""A top camera turned by 1° about z (rounded to 7 digits: orthonormal within 1e-6)."""
+
+
+def rig_yaml(R, t, baseline=0.2) -> str:
+    return f"baseline: {baseline}\nrig:\n  R_bottom_top: {R}\n  t_bottom_top: {t}\n"
+
+
+class TestRigBlock:
+    def test_read_and_round_trip(self, tmp_path):
+        path = write(tmp_path, rig_yaml(TURNED, [0.01, -0.1997, 0.0]))
+        calib = load_calib(path)
+        R, t = calib.extrinsics()
+        assert not calib.is_ideal
+        assert R[0, 1] == pytest.approx(-0.0174524) and t[1] == pytest.approx(-0.1997)
+        save_calib(tmp_path / "again.yaml", calib)
+        assert load_calib(tmp_path / "again.yaml") == calib
+
+    def test_absent_block_is_the_ideal_rig(self, tmp_path):
+        calib = load_calib(write(tmp_path, "baseline: 0.25\n"))
+        R, t = calib.extrinsics()
+        assert calib.is_ideal
+        assert R.tolist() == [[1, 0, 0], [0, 1, 0], [0, 0, 1]] and t.tolist() == [0.0, -0.25, 0.0]
+
+    @pytest.mark.parametrize("R, fragment", [
+        ([[1, 0, 0], [0, 1, 0], [0, 0, -1]], "det = -1.000000"),
+        ([[1, 0.01, 0], [0, 1, 0], [0, 0, 1]], "not a proper rotation"),
+        ([[1, 0, 0], [0, 1, 0]], "rig.R_bottom_top must be a 3x3 matrix"),
+        ([[1, 0, 0], [0, 1, 0], [0, "a", 1]], "rig.R_bottom_top row 3 must be 3 finite numbers"),
+    ])
+    def test_bad_rotation(self, tmp_path, R, fragment):
+        assert_error(write(tmp_path, rig_yaml(R, [0, -0.2, 0])), fragment)
+
+    def test_length_must_agree_with_the_baseline(self, tmp_path):
+        message = assert_error(write(tmp_path, rig_yaml(TURNED, [0.0, -0.2015, 0.0])), "rig.t_bottom_top",
+                               "0.2015 m", "baseline is 0.2 m")
+        assert "\n" not in message
+        load_calib(write(tmp_path, rig_yaml(TURNED, [0.0, -0.2009, 0.0])))  # within 1 mm
+
+    def test_side_by_side_rig_is_refused(self, tmp_path):
+        assert_error(write(tmp_path, rig_yaml(TURNED, [0.2, 0.0, 0.0])), "90.0° away", "not a top-bottom rig")
+        tilt_29 = [0.2 * math.sin(math.radians(29)), -0.2 * math.cos(math.radians(29)), 0.0]
+        load_calib(write(tmp_path, rig_yaml(TURNED, tilt_29)))
+
+    @pytest.mark.parametrize("block, fragment", [
+        ("rig: 3\n", "rig must be a mapping"),
+        ("rig:\n  R_bottom_top: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n", "rig.t_bottom_top is missing"),
+        ("rig:\n  R_bottom_top: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n  t_bottom_top: [0, -0.2, 0]\n  R: 1\n",
+         "unknown key(s) rig.R"),
+    ])
+    def test_bad_block(self, tmp_path, block, fragment):
+        assert_error(write(tmp_path, "baseline: 0.2\n" + block), fragment)

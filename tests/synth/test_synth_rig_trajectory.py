@@ -23,6 +23,21 @@ class TestRig:
         np.testing.assert_allclose(rig.top_center, T[:3, 3] + R @ np.array([0, -0.3, 0]))
         assert np.linalg.norm(rig.top_center - rig.bottom_center) == pytest.approx(0.3)
 
+    def test_non_ideal_top_camera(self):
+        """p_bottom = R_bottom_top · p_top + t_bottom_top, so T_world_top = T_world_cam · [R | t]."""
+        T = np.eye(4)
+        T[:3, :3], T[:3, 3] = Rotation.from_euler("YXZ", [30, 20, -10], degrees=True).as_matrix(), (1.0, -1.0, 2.0)
+        R_bt = Rotation.from_euler("xyz", [1.0, -2.0, 0.5], degrees=True).as_matrix()
+        t_bt = np.array([0.01, -0.2995, 0.0])
+        rig = Rig(T, 0.3, R_bt, t_bt)
+        T_bottom_top = np.eye(4)
+        T_bottom_top[:3, :3], T_bottom_top[:3, 3] = R_bt, t_bt
+        np.testing.assert_allclose(rig.T_world_top, T @ T_bottom_top, atol=1e-15)
+        p_top = np.array([0.3, -0.2, 1.5, 1.0])
+        np.testing.assert_allclose(rig.T_world_top @ p_top, T @ np.r_[R_bt @ p_top[:3] + t_bt, 1.0], atol=1e-14)
+        ideal = Rig(T, 0.3)
+        np.testing.assert_allclose(ideal.T_world_top[:3, :3], T[:3, :3])
+
     @pytest.mark.parametrize("kind", ["indoor", "outdoor", "chaotic"])
     def test_sampled_rigs_follow_the_paper(self, kind):
         s, cfg = scene(kind), RigConfig()

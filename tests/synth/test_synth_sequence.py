@@ -8,10 +8,11 @@ import pytest
 
 from omnivo.errors import InputError
 from omnivo.geometry.erp import ray_grid
+from omnivo.geometry.poses import euler_rig_rotation
 from omnivo.io.images import read_rgb
 from omnivo.io.sequence import open_sequence
 from omnivo.synth.sequence import (META_FILE, SequenceConfig, config_from_settings, encode_jpeg,
-                                   generate_sequence, plan_sequence, render_frame)
+                                   generate_sequence, plan_sequence, render_frame, rig_extrinsics)
 
 from synth_helpers import small
 
@@ -72,6 +73,31 @@ class TestSequence:
     def test_bad_settings(self, tmp_path, change, message):
         with pytest.raises(InputError, match=message):
             generate_sequence(tmp_path / "x", SequenceConfig(**{**CFG.__dict__, **change}))
+
+
+class TestNonIdealRig:
+    CFG = SequenceConfig(frames=2, layout="indoor", seed=3, baseline=0.25, extras=True, render=small(48),
+                         top_rotation_deg=(1.0, -2.0, 0.5), top_offset_m=(0.02, -0.01))
+
+    def test_calib_carries_the_true_extrinsics(self, tmp_path):
+        generate_sequence(tmp_path / "r", self.CFG)
+        R, t = open_sequence(tmp_path / "r").calib.extrinsics()
+        R_true, t_true = rig_extrinsics(self.CFG)
+        np.testing.assert_allclose(R, euler_rig_rotation(1.0, -2.0, 0.5), atol=1e-15)
+        np.testing.assert_allclose(t, t_true, atol=1e-15)
+        assert np.linalg.norm(t) == pytest.approx(0.25) and t[0] == 0.02 and t[2] == -0.01
+        # gt disparity is only defined for the ideal (rectified) pair
+        assert not (tmp_path / "r" / "gt_disparity").exists() and (tmp_path / "r" / "normals").is_dir()
+        meta = json.loads((tmp_path / "r" / META_FILE).read_text())
+        assert config_from_settings(meta["settings"]) == self.CFG
+
+    def test_ideal_rig_has_no_extrinsics(self):
+        assert rig_extrinsics(CFG) is None
+
+    def test_offset_must_stay_small(self, tmp_path):
+        cfg = SequenceConfig(**{**self.CFG.__dict__, "top_offset_m": (0.1, 0.1)})
+        with pytest.raises(InputError, match="--top-offset"):
+            generate_sequence(tmp_path / "x", cfg)
 
 
 def test_sample_first_frame_regenerates():
