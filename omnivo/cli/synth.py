@@ -54,6 +54,14 @@ def register(subparsers) -> None:
     ps.add_argument("--top-rotation", type=float, nargs=3, default=(0.0, 0.0, 0.0), metavar=("ROLL", "PITCH", "YAW"),
                     help="non-ideal rig: the top camera turned by these degrees (the true extrinsics go into "
                          "calib.yaml's rig: block)")
+    ps.add_argument("--body-cap", type=float, default=0.0, metavar="DEG",
+                    help="the rig's own body: each camera sees the other as a textured cap of DEG degrees around "
+                         "its zenith/nadir, covered by mask_top.png / mask_bottom.png (default 0: none)")
+    ps.add_argument("--exposure-jitter", type=float, default=0.0, metavar="J",
+                    help="auto exposure: each camera's exposure changes per frame by a factor in [1/(1+J), 1+J]")
+    ps.add_argument("--white-balance-spread", type=float, default=None, metavar="S",
+                    help="per-camera white balance: each colour channel's gain in [1/(1+S), 1+S] "
+                         "(default: the renderer's CameraEffects.white_balance_spread)")
     ps.add_argument("--top-offset", type=float, nargs=2, default=(0.0, 0.0), metavar=("X", "Z"),
                     help="non-ideal rig: the top camera centre off the vertical by X, Z metres")
     _common(ps, "indoor")
@@ -87,7 +95,7 @@ def run_pairs(args) -> int:
 
 
 def run_sequence(args) -> int:
-    from omnivo.synth.render import RenderConfig
+    from omnivo.synth.render import CameraEffects, RenderConfig
     from omnivo.synth.sequence import SequenceConfig, generate_sequence
     from omnivo.synth.trajectory import TrajectoryConfig
 
@@ -95,10 +103,13 @@ def run_sequence(args) -> int:
     if args.fps <= 0:
         raise InputError(f"--fps must be > 0, got {args.fps}")
     traj = dataclasses.replace(TrajectoryConfig(), speed=args.speed, fps=args.fps)
+    effects = CameraEffects() if args.white_balance_spread is None else \
+        CameraEffects(white_balance_spread=args.white_balance_spread)
     cfg = SequenceConfig(frames=args.frames, layout=args.layout, seed=args.seed, baseline=args.baseline,
                          depth=not args.no_depth, extras=not args.no_extras, jpeg_quality=args.jpeg_quality,
                          top_rotation_deg=tuple(args.top_rotation), top_offset_m=tuple(args.top_offset),
-                         render=RenderConfig(width=w, height=h), trajectory=traj)
+                         body_cap_deg=args.body_cap, exposure_jitter=args.exposure_jitter,
+                         render=RenderConfig(width=w, height=h, effects=effects), trajectory=traj)
     res = generate_sequence(args.out, cfg, workers=args.workers, overwrite=args.overwrite, command=_command_line())
     print(f"{res.frames} frames ({res.scene_kind}) in {res.root}; mean speed {res.mean_speed:.2f} m/s; "
           f"{res.seconds:.1f} s")

@@ -166,3 +166,31 @@ def write_rgb(path: str | Path, img: np.ndarray) -> None:
         path.write_bytes(buf.tobytes())
     except OSError as e:
         raise InputError(f"{path}: cannot write image ({e.strerror or e})") from e
+
+
+MASK_VALID = 255
+"""Value written for a valid pixel of a mask (0 = ignore); any non-zero value reads as valid."""
+
+
+def read_mask(path: str | Path) -> np.ndarray:
+    """Read an 8-bit single-channel mask PNG (0 = ignore, anything else = valid) → (H, W) bool valid.
+
+    Raises SequenceError naming the file for an unreadable, 16-bit or colour mask."""
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise SequenceError(f"{path}: cannot read mask ({e.strerror or e})") from e
+    _check_complete(data, path)
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise SequenceError(f"{path}: corrupt mask image (decoder failed)")
+    if img.dtype != np.uint8 or img.ndim != 2:
+        what = f"{img.dtype.itemsize * 8}-bit" if img.dtype != np.uint8 else f"{img.shape[2]}-channel"
+        raise SequenceError(f"{path}: mask is a {what} image; a mask is 8-bit grey (0 = ignore, else valid)")
+    return img > 0
+
+
+def write_mask(path: str | Path, valid: np.ndarray) -> None:
+    """Write a (H, W) bool mask (True = valid) as an 8-bit PNG: 0 = ignore, 255 = valid."""
+    write_rgb(path, np.where(np.asarray(valid, dtype=bool), MASK_VALID, 0).astype(np.uint8))

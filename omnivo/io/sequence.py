@@ -25,7 +25,7 @@ import numpy as np
 
 from omnivo.errors import InputError, SequenceError
 from omnivo.io.calib import CALIB_FILE, Calib, load_calib, save_calib
-from omnivo.io.images import IMAGE_SUFFIXES, image_size, read_rgb, write_rgb
+from omnivo.io.images import IMAGE_SUFFIXES, image_size, read_mask, read_rgb, write_mask, write_rgb
 from omnivo.io.trajectory import read_tum, write_tum
 
 TOP_DIR = "top"
@@ -34,6 +34,8 @@ DEPTH_DIR = "depth"
 TIMESTAMPS_FILE = "timestamps.txt"
 GROUNDTRUTH_FILE = "groundtruth.tum"
 SCENE_MESH_FILE = "scene.ply"
+MASK_FILES = {"top": "mask_top.png", "bottom": "mask_bottom.png"}
+"""Optional per-camera masks (CONVENTIONS.md "Real rigs"): 0 = ignore the pixel in every frame."""
 
 DEFAULT_FPS = 10.0
 """Frame rate for ``index / fps`` timestamps when calib.yaml has no ``fps``."""
@@ -170,6 +172,8 @@ class Sequence:
     root: the folder; calib: its :class:`Calib` with width/height filled from the images;
     names: frame names (image file names without extension, sorted); timestamps: (N,) s;
     gt_poses: (N, 4, 4) T_world_cam or None; has_depth; scene_mesh_path: Path or None;
+    masks: {"top": (H, W) bool, "bottom": (H, W) bool} valid pixels (all True without a mask file);
+    has_masks: whether any mask file exists;
     fps: calib.fps, else the mean rate of timestamps.txt, else DEFAULT_FPS.
     ``len(seq)``, ``seq[i]`` (a :class:`Frame`, negative i allowed) and iteration.
     """
@@ -191,6 +195,7 @@ class Sequence:
             self._check_depth_files()
         mesh = self.root / SCENE_MESH_FILE
         self.scene_mesh_path = mesh if mesh.is_file() else None
+        self.masks, self.has_masks = self._load_masks()
 
     def _match_images(self) -> list[str]:
         folders = {}
@@ -267,6 +272,21 @@ class Sequence:
                 f"{self.timestamps[i]!r} (from {source})"
             )
         return poses
+
+    def _load_masks(self) -> tuple[dict[str, np.ndarray], bool]:
+        shape = (self.calib.height, self.calib.width)
+        masks, found = {}, False
+        for camera, name in MASK_FILES.items():
+            path = self.root / name
+            if not path.is_file():
+                masks[camera] = np.ones(shape, dtype=bool)
+                continue
+            mask = read_mask(path)
+            if mask.shape != shape:
+                raise SequenceError(f"{path}: mask is {mask.shape[1]}x{mask.shape[0]} but the images are "
+                                    f"{shape[1]}x{shape[0]}")
+            masks[camera], found = mask, True
+        return masks, found
 
     def _depth_path(self, i: int) -> Path:
         return self.root / DEPTH_DIR / f"{self.names[i]}.npy"
@@ -423,6 +443,12 @@ class SequenceWriter:
         self._depth_count += depth is not None
         self._count += 1
         return name
+
+    def write_masks(self, top_valid=None, bottom_valid=None) -> None:
+        """Write mask_top.png / mask_bottom.png ((H, W) bool, True = valid; None = no such mask)."""
+        for camera, valid in (("top", top_valid), ("bottom", bottom_valid)):
+            if valid is not None:
+                write_mask(self.root / MASK_FILES[camera], valid)
 
     def close(self) -> Path:
         """Write timestamps.txt / groundtruth.tum → the sequence folder. Needs at least one frame."""

@@ -369,7 +369,8 @@ def exposure(radiance: np.ndarray, cfg: RenderConfig) -> float:
     return cfg.exposure_target / max(ref, 1e-6)
 
 
-def _log_uniform(rng: np.random.Generator, spread: float, size=None):
+def log_uniform(rng: np.random.Generator, spread: float, size=None):
+    """Factors log-uniform in [1/(1+spread), 1+spread]."""
     a = np.log1p(spread)
     return np.exp(rng.uniform(-a, a, size))
 
@@ -401,7 +402,7 @@ class Camera:
 
 def draw_camera(rng: np.random.Generator, fx: CameraEffects) -> Camera:
     """Random gain, white balance, blur and noise levels for one camera."""
-    gain = _log_uniform(rng, fx.gain_spread) * _log_uniform(rng, fx.white_balance_spread, 3)
+    gain = log_uniform(rng, fx.gain_spread) * log_uniform(rng, fx.white_balance_spread, 3)
     blur = float(rng.uniform(*fx.blur_sigma)) if rng.random() < fx.blur_probability else 0.0
     return Camera(gain=gain.astype(np.float32), blur_sigma=blur, read_noise=float(rng.uniform(*fx.read_noise)),
                   shot_noise=float(rng.uniform(*fx.shot_noise)))

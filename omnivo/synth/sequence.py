@@ -30,9 +30,10 @@ from ..io.images import read_rgb
 from ..io.sequence import SequenceWriter
 from .materials import SRGB_GAMMA, albedo
 from .pairs import check_size
-from .render import (Camera, CameraEffects, RenderConfig, camera_image, draw_camera, exposure, pair_ground_truth,
-                     render_view, render_views)
+from .render import (Camera, CameraEffects, RenderConfig, camera_image, draw_camera, exposure, log_uniform,
+                     pair_ground_truth, render_view, render_views)
 from .rig import Rig
+from .rig_body import MASK_MARGIN_PX, body_region, paint_body
 from .scenes import LAYOUTS, Scene, make_scene, seeded_rng
 from .trajectory import Trajectory, TrajectoryConfig, plan_trajectory
 from .workers import run_ordered
@@ -41,7 +42,9 @@ SCENE_STREAM = 11
 TRAJECTORY_STREAM = 12
 CAMERA_STREAM = 13
 FRAME_STREAM = 14
+EXPOSURE_STREAM = 15
 MAX_ATTEMPTS = 30
+MAX_BODY_CAP_DEG = 60.0
 PREVIEW_FRAMES = 5
 """Frames rendered at low resolution to lock the exposure."""
 PREVIEW_HEIGHT = 64
@@ -74,6 +77,13 @@ class SequenceConfig:
     """A non-ideal rig: the top camera centre moved by (x, z) metres off the vertical, keeping its
     distance ``baseline``.  A non-ideal rig writes its true extrinsics as calib.yaml's ``rig:``
     block and no gt_disparity/ (disparity is defined for the rectified pair only)."""
+    body_cap_deg: float = 0.0
+    """The rig's own body: each camera sees the other camera as a cap of this angular radius around
+    its vertical axis (the bottom camera at its zenith, the top at its nadir); mask_top.png and
+    mask_bottom.png cover it (plus a 2-pixel margin).  0 = no body."""
+    exposure_jitter: float = 0.0
+    """Auto exposure: each camera's exposure in each frame is scaled by a factor log-uniform in
+    [1/(1+j), 1+j] (0 = locked exposure)."""
     render: RenderConfig = field(default_factory=RenderConfig)
     trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
 
@@ -104,6 +114,10 @@ def check_sequence_config(cfg: SequenceConfig, workers: int = 1) -> None:
     if workers < 1:
         raise InputError(f"--workers must be ≥ 1, got {workers}")
     check_size(cfg.render.width, cfg.render.height, cfg.render.fov_deg)
+    if not 0 <= cfg.body_cap_deg < MAX_BODY_CAP_DEG:
+        raise InputError(f"--body-cap must be in [0, {MAX_BODY_CAP_DEG}) degrees, got {cfg.body_cap_deg}")
+    if not 0 <= cfg.exposure_jitter < 1:
+        raise InputError(f"--exposure-jitter must be in [0, 1), got {cfg.exposure_jitter}")
     if np.hypot(*cfg.top_offset_m) >= cfg.baseline / 2:
         raise InputError(f"--top-offset {cfg.top_offset_m} must be shorter than half the baseline ({cfg.baseline} m)")
 
@@ -147,15 +161,30 @@ def plan_sequence(cfg: SequenceConfig) -> Plan:
     return Plan(scene=scene, trajectory=traj, cameras=cams, scale=exposure(rad, cfg.render), attempt=attempt)
 
 
+def _exposures(cfg: SequenceConfig, plan: Plan, i: int) -> tuple[float, float]:
+    """(bottom, top) exposure scales of frame i (the locked one, jittered when configured)."""
+    if cfg.exposure_jitter == 0:
+        return plan.scale, plan.scale
+    jitter = log_uniform(seeded_rng(cfg.seed, EXPOSURE_STREAM, i), cfg.exposure_jitter, 2)
+    return plan.scale * float(jitter[0]), plan.scale * float(jitter[1])
+
+
 def render_frame(cfg: SequenceConfig, plan: Plan, i: int) -> dict:
     """Frame i: top/bottom uint8 RGB and the bottom camera's ground truth (see ``pair_ground_truth``)."""
     rig = Rig(plan.trajectory.poses[i], cfg.baseline, *(rig_extrinsics(cfg) or (None, None)))
     bottom, top = render_views(plan.scene, rig, cfg.render)
     rng = seeded_rng(cfg.seed, FRAME_STREAM, i)
-    out = {"bottom": camera_image(bottom.radiance, plan.scale, plan.cameras[0], rng),
-           "top": camera_image(top.radiance, plan.scale, plan.cameras[1], rng)}
+    radiance = {"bottom": bottom.radiance, "top": top.radiance}
+    if cfg.body_cap_deg > 0:
+        radiance = {c: paint_body(r, c, cfg.body_cap_deg, cfg.render.fov_deg) for c, r in radiance.items()}
+    scale_bottom, scale_top = _exposures(cfg, plan, i)
+    out = {"bottom": camera_image(radiance["bottom"], scale_bottom, plan.cameras[0], rng),
+           "top": camera_image(radiance["top"], scale_top, plan.cameras[1], rng)}
     if cfg.depth or cfg.extras:
         out.update(pair_ground_truth(plan.scene, rig, bottom, cfg.render))
+        if cfg.body_cap_deg > 0:
+            hidden = body_region("bottom", cfg.body_cap_deg, cfg.render.height, cfg.render.width, cfg.render.fov_deg)
+            out["depth"] = np.where(hidden, 0.0, out["depth"]).astype(out["depth"].dtype)
     return out
 
 
@@ -253,6 +282,9 @@ def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, o
                   rig=None if extrinsics is None else RigExtrinsics(extrinsics[0].tolist(), extrinsics[1].tolist()))
     traj = plan.trajectory
     with SequenceWriter(root, calib, overwrite=overwrite) as writer:
+        if cfg.body_cap_deg > 0:
+            writer.write_masks(*(~body_region(c, cfg.body_cap_deg, cfg.render.height, cfg.render.width,
+                                              cfg.render.fov_deg, MASK_MARGIN_PX) for c in ("top", "bottom")))
         i = 0
         for frames in run_ordered(_render_chunk, tasks, workers, "synth sequence", total=cfg.frames, weight=len):
             for f in frames:

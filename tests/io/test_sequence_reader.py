@@ -225,3 +225,29 @@ class TestSequenceErrors:
         with pytest.raises(SequenceError, match="cannot read depth") as e:
             open_sequence(root)[0].depth_gt
         assert str(path) in str(e.value)
+
+
+class TestMasks:
+    def test_absent_masks_are_all_valid(self, make_sequence):
+        seq = open_sequence(make_sequence(n=1))
+        assert not seq.has_masks
+        assert seq.masks["top"].shape == (HEIGHT, WIDTH) and seq.masks["top"].all() and seq.masks["bottom"].all()
+
+    def test_written_masks_read_back(self, make_sequence):
+        root = make_sequence(n=1)
+        valid = np.ones((HEIGHT, WIDTH), dtype=bool)
+        valid[:2] = False
+        write_rgb(root / "mask_bottom.png", np.where(valid, 7, 0).astype(np.uint8))  # any non-zero is valid
+        seq = open_sequence(root)
+        assert seq.has_masks and seq.masks["top"].all()
+        np.testing.assert_array_equal(seq.masks["bottom"], valid)
+
+    def test_wrong_size(self, make_sequence):
+        root = make_sequence(n=1)
+        write_rgb(root / "mask_top.png", np.zeros((HEIGHT, WIDTH + 2), dtype=np.uint8))
+        assert_error(root, "mask_top.png", f"mask is {WIDTH + 2}x{HEIGHT}", f"images are {WIDTH}x{HEIGHT}")
+
+    def test_colour_mask(self, make_sequence):
+        root = make_sequence(n=1)
+        write_rgb(root / "mask_top.png", np.zeros((HEIGHT, WIDTH, 3), dtype=np.uint8))
+        assert_error(root, "mask_top.png", "3-channel", "8-bit grey")

@@ -45,6 +45,15 @@ class TestRoundTrip:
             assert np.array_equal(frame.depth_gt, f["depth"])
             assert np.array_equal(np.load(seq.root / "normals" / f"{frame.name}.npy"), f["extras"]["normals"])
 
+    def test_masks_round_trip(self, tmp_path):
+        valid = np.random.default_rng(3).random((HEIGHT, WIDTH)) > 0.3
+        with SequenceWriter(tmp_path / "m", CALIB) as w:
+            w.add(*frames(n=1)[0]["top"][None].repeat(2, 0))
+            w.write_masks(bottom_valid=valid)
+        seq = open_sequence(tmp_path / "m")
+        assert not (tmp_path / "m" / "mask_top.png").exists() and seq.masks["top"].all()
+        np.testing.assert_array_equal(seq.masks["bottom"], valid)
+
     def test_without_optional_parts(self, tmp_path):
         rng = np.random.default_rng(3)
         with SequenceWriter(tmp_path / "s", Calib(0.2)) as w:

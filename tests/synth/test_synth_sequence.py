@@ -100,6 +100,34 @@ class TestNonIdealRig:
             generate_sequence(tmp_path / "x", cfg)
 
 
+class TestRigBodyAndExposure:
+    CFG = SequenceConfig(frames=3, layout="indoor", seed=3, baseline=0.25, extras=False, render=small(48),
+                         body_cap_deg=25.0, exposure_jitter=0.2)
+
+    def test_body_cap_is_static_and_masked(self, tmp_path):
+        generate_sequence(tmp_path / "b", self.CFG)
+        seq = open_sequence(tmp_path / "b")
+        assert seq.has_masks
+        for camera, rows in (("bottom", slice(0, 2)), ("top", slice(-2, None))):
+            hidden = ~seq.masks[camera]
+            assert hidden[rows].all() and not hidden[10:14].any()  # the zenith / nadir, not the horizon
+            # the body's pixels barely change while the rig moves (only noise and exposure)
+            a, b = (getattr(seq[i], camera).astype(float) for i in (0, 2))
+            inner = hidden & np.roll(hidden, 2, axis=0) & np.roll(hidden, -2, axis=0)
+            assert np.abs(a - b)[inner].mean() < 12 and np.abs(a - b)[~hidden].mean() > 2 * np.abs(a - b)[inner].mean()
+        depth = seq[1].depth_gt  # the scene behind the body is not seen: no ground-truth depth there
+        assert (depth[:2] == 0).all() and (depth[seq.masks["bottom"]] > 0).mean() > 0.9
+
+    def test_exposure_changes_per_frame_and_camera(self, tmp_path):
+        plan = plan_sequence(self.CFG)
+        locked = SequenceConfig(**{**self.CFG.__dict__, "exposure_jitter": 0.0})
+        means = [[render_frame(c, plan, i)[k].mean() for k in ("top", "bottom")] for c in (self.CFG, locked)
+                 for i in (0, 1)]
+        ratios = np.array(means[:2]) / np.array(means[2:])
+        assert np.abs(ratios - 1).max() > 0.03 and np.abs(ratios - 1).max() < 0.25
+        assert abs(ratios[0, 0] - ratios[0, 1]) > 1e-3  # cameras differ
+
+
 def test_sample_first_frame_regenerates():
     """The shipped sample is this generator's output: frame 0 renders again from its meta.json."""
     if not (SAMPLE / META_FILE).is_file():
