@@ -1,4 +1,4 @@
-"""Batch RTE / RRE / ATE of many runs (sequences × methods) into one Markdown and one CSV table.
+"""Batch RTE / RRE / RPE / ATE and segment drift of many runs (sequences × methods) into one Markdown and one CSV table.
 
     python tools/eval_rte_rre.py --runs RUNS_ROOT --sequences SEQUENCES_ROOT [--out results/eval_rte_rre]
     python tools/eval_rte_rre.py --list runs.yaml            # or runs.csv: sequence,method,gt,est
@@ -19,6 +19,7 @@ if __package__ in (None, ""):  # run as a script from a checkout: make `omnivo` 
 
 from omnivo.errors import OmnivoError  # noqa: E402
 from omnivo.eval import batch  # noqa: E402
+from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M, format_lengths, parse_lengths  # noqa: E402
 from omnivo.eval.trajectory import ALIGN_METHODS, DEFAULT_DELTA, DEFAULT_MAX_DIFF, DELTA_UNITS  # noqa: E402
 from omnivo.io.trajectory_files import AUTO, FORMATS  # noqa: E402
 
@@ -43,6 +44,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--align", choices=ALIGN_METHODS, default="se3")
     p.add_argument("--format", choices=(AUTO, *FORMATS), default=AUTO)
     p.add_argument("--max-diff", type=float, default=DEFAULT_MAX_DIFF)
+    p.add_argument("--segment-lengths", metavar="L1,L2,...", default=format_lengths(DEFAULT_SEGMENT_LENGTHS_M),
+                   help="segment drift lengths in metres, comma-separated (default %(default)s)")
     return p
 
 
@@ -58,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
             entries = batch.read_listing(args.list)
         rows = batch.evaluate_many(
             entries, fmt=args.format, delta=args.delta, delta_unit=args.delta_unit,
-            align=args.align, max_diff=args.max_diff,
+            align=args.align, max_diff=args.max_diff, segment_lengths=parse_lengths(args.segment_lengths),
         )
     except OmnivoError as exc:
         print(f"eval_rte_rre: error: {' '.join(str(exc).split())}", file=sys.stderr)

@@ -8,7 +8,7 @@ No arguments needed::
 It runs the same library function as ``omnivo run`` (default stereo backend, default config), so
 the out folder holds the run's outputs (trajectory.tum, frames.jsonl, map, run.json); with ground
 truth it adds ``report/`` (metrics.json, PNG figures, report.md from ``omnivo.viz.report``) and
-prints RTE / RRE / ATE, the frame rate and where the files are.
+prints RTE / RRE / RPE / ATE, the frame rate and where the files are.
 """
 
 from __future__ import annotations
@@ -124,7 +124,8 @@ def format_summary(result: DemoResult) -> str:
     else:
         lines.append(
             f"RTE {m.rte.stats.rmse:.4f} m/frame, RRE {m.rre.stats.rmse:.4f} deg/frame, "
-            f"ATE {m.ate.stats.rmse:.4f} m  (RMSE over {m.matched_poses} poses; RPE delta 1 frame, "
+            f"RPE {m.rpe_full.stats.rmse:.4f}, ATE {m.ate.stats.rmse:.4f} m  (RMSE over {m.matched_poses} poses; "
+            f"RTE, RRE, RPE delta 1 frame, "
             f"ATE after {m.align} alignment)"
         )
     lines.append(f"run outputs: {result.out}/ ({', '.join(sorted(Path(p).name for p in s.files.values()))})")
@@ -142,7 +143,7 @@ def register(subparsers) -> None:
         description=(
             "Runs `omnivo run` with the default stereo backend on sequences/sample (or --sequence), "
             "writes the run outputs and an evaluation report (report/) into --out, and prints "
-            "RTE / RRE / ATE, the frame rate and where the files are."
+            "RTE / RRE / RPE / ATE, the frame rate and where the files are."
         ),
     )
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
+from omnivo.eval.segments import format_lengths
 
 DEFAULT_STEREO = "sgbm"
 
@@ -13,7 +14,8 @@ def register(subparsers) -> None:
         description=("Tracks every frame (stereo depth, cubemap flow matches, uncertainty-filtered 3D alignment, "
                      "GTSAM pose graph) and fuses keyframe depth into a TSDF map. Writes trajectory.tum, "
                      "trajectory_kitti.txt, frames.jsonl, map_mesh.ply, map_points.ply and run.json into OUT; "
-                     "with ground truth it prints RTE, RRE (1 frame apart) and ATE."))
+                     "with ground truth it prints RTE, RRE, RPE (1 frame apart), ATE and, on a path longer "
+                     "than 100 m, the KITTI segment drift."))
     p.add_argument("sequence", help="sequence folder (calib.yaml, top/, bottom/, …)")
     p.add_argument("--out", required=True, help="output folder (created; existing files are replaced)")
     p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
@@ -35,7 +37,12 @@ def format_summary(summary) -> str:
     elif summary.metrics:
         m = summary.metrics
         lines.append(f"RTE {m['rte_m']['rmse']:.4f} m/frame   RRE {m['rre_deg']['rmse']:.4f} deg/frame   "
-                     f"ATE {m['ate_m']['rmse']:.4f} m   (RMSE; RPE delta 1 frame, ATE after SE(3) alignment)")
+                     f"RPE {m['rpe_full']['rmse']:.4f}   ATE {m['ate_m']['rmse']:.4f} m   "
+                     f"(RMSE; RTE, RRE, RPE over pairs 1 frame apart, ATE after SE(3) alignment)")
+        if "segments" in m:
+            seg = m["segments"]
+            lines.append(f"segment drift t_rel {seg['t_rel_pct']:.4f} %   r_rel {seg['r_rel_deg_per_100m']:.4f} "
+                         f"deg/100 m   (KITTI: {seg['count']} segments of {format_lengths(seg['lengths_m'])} m)")
     if summary.map_metrics:
         mm = summary.map_metrics
         lines.append(f"map accuracy {mm['accuracy_mean_m']:.4f} m (mean), completeness "

@@ -1,6 +1,7 @@
 """omnivo.eval: evaluation against ground truth.
 
-Trajectories: :func:`evaluate` (RTE, RRE, ATE equal to evo's CLI figures) → :class:`TrajectoryMetrics`;
+Trajectories: :func:`evaluate` (RTE, RRE, RPE, ATE equal to evo's CLI figures; the KITTI segment drift of
+``omnivo.eval.segments``) → :class:`TrajectoryMetrics`;
 ``omnivo.eval.files.evaluate_files`` for files, ``omnivo.viz.report.write_report`` for a report folder (metrics, PNG figures, Markdown),
 ``omnivo.eval.batch`` for tables of many runs.
 """

@@ -19,15 +19,21 @@ from pathlib import Path
 
 from omnivo.errors import ConfigError, InputError, OmnivoError
 from omnivo.eval.files import evaluate_files
+from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M
 from omnivo.eval.trajectory import DEFAULT_DELTA, DEFAULT_MAX_DIFF
 from omnivo.io.trajectory_files import AUTO
 
 DEFAULT_EST_NAME = "trajectory.tum"
 DEFAULT_GT_NAME = "groundtruth.tum"
 LISTING_KEYS = ("sequence", "method", "gt", "est")
-METRIC_BLOCKS = (("rte", "rte_m", "m"), ("rre", "rre_deg", "deg"), ("ate", "ate_m", "m"))
-"""(column prefix, key of TrajectoryMetrics.to_dict(), unit)."""
+METRIC_BLOCKS = (
+    ("rte", "rte_m", "m"), ("rre", "rre_deg", "deg"), ("rpe_full", "rpe_full", ""), ("ate", "ate_m", "m")
+)
+"""(column prefix, key of TrajectoryMetrics.to_dict(), unit; "" = unitless)."""
 CSV_STATS = ("rmse", "mean", "median", "max")
+SEGMENT_COLUMNS = ("t_rel_pct", "r_rel_deg_per_100m")
+"""Keys of ``to_dict()["segments"]`` in the tables (empty when the path is shorter than every length)."""
+NO_SEGMENTS = "–"
 
 
 @dataclass(frozen=True)
@@ -93,6 +99,7 @@ def evaluate_many(
     delta_unit: str = "f",
     align: str = "se3",
     max_diff: float = DEFAULT_MAX_DIFF,
+    segment_lengths: tuple[float, ...] = DEFAULT_SEGMENT_LENGTHS_M,
     progress: bool = True,
 ) -> list[BatchRow]:
     """Evaluate each entry (arguments as :func:`omnivo.eval.files.evaluate_files`); errors per row."""
@@ -102,7 +109,8 @@ def evaluate_many(
     for entry in tqdm(entries, desc="evaluating runs", unit="run", disable=not progress):
         try:
             metrics = evaluate_files(
-                entry.gt, entry.est, fmt=fmt, delta=delta, delta_unit=delta_unit, align=align, max_diff=max_diff
+                entry.gt, entry.est, fmt=fmt, delta=delta, delta_unit=delta_unit, align=align, max_diff=max_diff,
+                segment_lengths=segment_lengths,
             )
         except OmnivoError as exc:
             rows.append(BatchRow(entry, error=" ".join(str(exc).split())))
@@ -112,24 +120,30 @@ def evaluate_many(
 
 
 def rows_to_markdown(rows: list[BatchRow]) -> str:
-    """One line per run: poses matched and the rmse of RTE, RRE and ATE (or the error)."""
-    header = ["sequence", "method", "poses", "RTE rmse (m)", "RRE rmse (deg)", "ATE rmse (m)", "note"]
-    lines = ["| " + " | ".join(header) + " |", "|---|---|" + "---:|" * 4 + "---|"]
+    """One line per run: poses matched, the rmse of RTE, RRE, RPE (full) and ATE, and the segment drift
+    t_rel / r_rel (``–`` when the path is shorter than every segment length), or the error."""
+    header = ["sequence", "method", "poses", "RTE rmse (m)", "RRE rmse (deg)", "RPE rmse", "ATE rmse (m)",
+              "t_rel (%)", "r_rel (deg/100 m)", "note"]
+    numeric = len(header) - 3
+    lines = ["| " + " | ".join(header) + " |", "|---|---|" + "---:|" * numeric + "---|"]
     for row in rows:
         if row.metrics is None:
-            cells = ["", "", "", "", (row.error or "").replace("|", "\\|")]
+            cells = [""] * numeric + [(row.error or "").replace("|", "\\|")]
         else:
             m = row.metrics
-            cells = [str(m["matched_poses"]), *(f"{m[key]['rmse']:.6f}" for _, key, _ in METRIC_BLOCKS), ""]
+            segments = m.get("segments")
+            drift = [f"{segments[k]:.4f}" if segments else NO_SEGMENTS for k in SEGMENT_COLUMNS]
+            cells = [str(m["matched_poses"]), *(f"{m[key]['rmse']:.6f}" for _, key, _ in METRIC_BLOCKS), *drift, ""]
         lines.append("| " + " | ".join([row.entry.sequence, row.entry.method, *cells]) + " |")
     return "\n".join(lines) + "\n"
 
 
 def rows_to_csv(rows: list[BatchRow]) -> str:
-    """All statistics per run (rte/rre/ate × rmse, mean, median, max), settings, files and error."""
-    stat_columns = [f"{prefix}_{stat}_{unit}" for prefix, _, unit in METRIC_BLOCKS for stat in CSV_STATS]
+    """All statistics per run (rte/rre/rpe_full/ate × rmse, mean, median, max), the segment drift and its
+    segment count (empty when the path is shorter than every length), settings, files and error."""
+    stat_columns = [_stat_column(prefix, stat, unit) for prefix, _, unit in METRIC_BLOCKS for stat in CSV_STATS]
     settings = ["matched_poses", "align", "delta", "delta_unit"]
-    columns = ["sequence", "method", "gt", "est", *settings, *stat_columns, "error"]
+    columns = ["sequence", "method", "gt", "est", *settings, *stat_columns, *SEGMENT_COLUMNS, "segments", "error"]
     out = io.StringIO()
     writer = csv.DictWriter(out, fieldnames=columns, lineterminator="\n")
     writer.writeheader()
@@ -141,10 +155,17 @@ def rows_to_csv(rows: list[BatchRow]) -> str:
             m = row.metrics
             record.update({k: m[k] for k in settings})
             record.update(
-                {f"{prefix}_{stat}_{unit}": m[key][stat] for prefix, key, unit in METRIC_BLOCKS for stat in CSV_STATS}
+                {_stat_column(prefix, stat, unit): m[key][stat]
+                 for prefix, key, unit in METRIC_BLOCKS for stat in CSV_STATS}
             )
+            if "segments" in m:
+                record.update({k: m["segments"][k] for k in SEGMENT_COLUMNS}, segments=m["segments"]["count"])
         writer.writerow(record)
     return out.getvalue()
+
+
+def _stat_column(prefix: str, stat: str, unit: str) -> str:
+    return f"{prefix}_{stat}_{unit}" if unit else f"{prefix}_{stat}"
 
 
 def _yaml_records(path: Path) -> list:

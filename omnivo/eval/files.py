@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M
 from omnivo.eval.trajectory import DEFAULT_DELTA, DEFAULT_MAX_DIFF, TrajectoryMetrics, evaluate
 from omnivo.io.trajectory_files import AUTO, load_trajectory
 
@@ -17,6 +18,7 @@ def evaluate_files(
     delta_unit: str = "f",
     align: str = "se3",
     max_diff: float = DEFAULT_MAX_DIFF,
+    segment_lengths: tuple[float, ...] = DEFAULT_SEGMENT_LENGTHS_M,
 ) -> TrajectoryMetrics:
     """Metrics of the estimate file against the ground-truth file.
 
@@ -26,4 +28,7 @@ def evaluate_files(
     """
     traj_ref = load_trajectory(gt_path, fmt)
     traj_est = load_trajectory(est_path, fmt)
-    return evaluate(traj_ref, traj_est, delta=delta, delta_unit=delta_unit, align=align, max_diff=max_diff)
+    return evaluate(
+        traj_ref, traj_est, delta=delta, delta_unit=delta_unit, align=align, max_diff=max_diff,
+        segment_lengths=segment_lengths,
+    )

@@ -1,4 +1,4 @@
-"""Trajectory metrics on evo trajectories: RTE, RRE (relative) and ATE (absolute).
+"""Trajectory metrics on evo trajectories: RTE, RRE, RPE (relative), ATE (absolute), segment drift.
 
 The figures equal those of evo's command-line tools with their defaults (evo 1.38; see
 ``evo/cli/rpe.py``, ``evo/cli/ape.py``, ``evo/main_rpe.py``, ``evo/main_ape.py``):
@@ -11,14 +11,18 @@ The figures equal those of evo's command-line tools with their defaults (evo 1.3
   With ``delta_unit="m"`` the pairs are cut every ``DELTA`` metres of the *estimate's* path (evo's
   default, ``pairs_from_reference=False``).
 - RRE = the same pairs with ``-r angle_deg``: the rotation angle of E in degrees.
+- RPE (full) = the same pairs with ``-r full``: ‖E − I‖ (Frobenius norm of the 4×4 difference, unitless);
+  ‖E − I‖² = ‖t(E)‖² + 4 (1 − cos θ(E)) ≈ RTE² + 2 θ², θ in radians.
 - ATE = ``evo_ape tum GT EST -a`` (``align="se3"``), ``-as`` (``"sim3"``) or no flag (``"none"``):
   the Umeyama-aligned estimate's position error ‖p_est − p_gt‖ (m) at every matched pose.
-- The relative errors do not change under an SE(3) alignment, so for ``"se3"`` and ``"none"`` they
-  are computed on the estimate as given (= ``evo_rpe`` without ``-a``); with ``"sim3"`` they are
-  computed after the scale correction (= ``evo_rpe ... -as``).
+- Segment drift = the KITTI odometry benchmark's t_rel (%) and r_rel (deg / 100 m) over segments of
+  ``segment_lengths`` metres of ground-truth path (:mod:`omnivo.eval.segments`).
+- The relative errors (RTE, RRE, RPE, segment drift) do not change under an SE(3) alignment, so for
+  ``"se3"`` and ``"none"`` they are computed on the estimate as given (= ``evo_rpe`` without ``-a``);
+  with ``"sim3"`` they are computed after the scale correction (= ``evo_rpe ... -as``).
 
-Statistics are evo's: rmse = √mean(e²), mean, median, max, over the per-pair (RTE, RRE) or per-pose
-(ATE) errors.  Nothing here reads files or plots; the caller's trajectories are not modified.
+Statistics are evo's: rmse = √mean(e²), mean, median, max, over the per-pair (RTE, RRE, RPE) or
+per-pose (ATE) errors.  Nothing here reads files or plots; the caller's trajectories are not modified.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from omnivo.errors import InputError
+from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M, SegmentDrift, segment_drift
 
 if TYPE_CHECKING:
     from evo.core.trajectory import PosePath3D
@@ -51,7 +56,7 @@ class ErrorStats:
     median: float
     max: float
     count: int
-    """Number of errors: pose pairs (RTE, RRE) or poses (ATE)."""
+    """Number of errors: pose pairs (RTE, RRE, RPE) or poses (ATE)."""
 
     @classmethod
     def from_values(cls, values: np.ndarray) -> ErrorStats:
@@ -94,6 +99,8 @@ class TrajectoryMetrics:
     """Relative translation error (m) per pose pair."""
     rre: ErrorSeries
     """Relative rotation error (deg) per pose pair."""
+    rpe_full: ErrorSeries
+    """Relative pose error ‖E − I‖ (unitless) per pose pair: evo's ``full_transformation``."""
     ate: ErrorSeries
     """Absolute translation error (m) per matched pose, after alignment."""
     matched_poses: int
@@ -112,21 +119,27 @@ class TrajectoryMetrics:
     """(N, 3) ground-truth positions of the matched poses."""
     est_xyz: np.ndarray
     """(N, 3) aligned estimate positions of the matched poses."""
+    segments: SegmentDrift
+    """KITTI segment drift; ``segments.available`` is False when the ground-truth path is not longer
+    than the shortest segment length."""
 
     def to_dict(self) -> dict:
         """The summary stored in ``metrics.json`` and in ``run.json`` of ``omnivo run``::
 
-            {"rte_m":   {"rmse", "mean", "median", "max", "count"},   # metres, per pose pair
-             "rre_deg": {"rmse", "mean", "median", "max", "count"},   # degrees, per pose pair
-             "ate_m":   {"rmse", "mean", "median", "max", "count"},   # metres, per matched pose
+            {"rte_m":    {"rmse", "mean", "median", "max", "count"},   # metres, per pose pair
+             "rre_deg":  {"rmse", "mean", "median", "max", "count"},   # degrees, per pose pair
+             "rpe_full": {"rmse", "mean", "median", "max", "count"},   # ‖E − I‖, unitless, per pose pair
+             "ate_m":    {"rmse", "mean", "median", "max", "count"},   # metres, per matched pose
              "matched_poses": int, "align": "se3" | "sim3" | "none", "scale": float,
-             "delta": int (frames) | float (metres), "delta_unit": "f" | "m"}
+             "delta": int (frames) | float (metres), "delta_unit": "f" | "m",
+             "segments": SegmentDrift.to_dict()}   # only when the path is longer than the shortest length
 
         Plain Python numbers only (JSON-ready); keys never change meaning.
         """
-        return {
+        out = {
             "rte_m": self.rte.stats.to_dict(),
             "rre_deg": self.rre.stats.to_dict(),
+            "rpe_full": self.rpe_full.stats.to_dict(),
             "ate_m": self.ate.stats.to_dict(),
             "matched_poses": self.matched_poses,
             "align": self.align,
@@ -134,6 +147,9 @@ class TrajectoryMetrics:
             "delta": self.delta,
             "delta_unit": self.delta_unit,
         }
+        if self.segments.available:
+            out["segments"] = self.segments.to_dict()
+        return out
 
 
 def evaluate(
@@ -143,22 +159,27 @@ def evaluate(
     delta_unit: str = "f",
     align: str = "se3",
     max_diff: float = DEFAULT_MAX_DIFF,
+    segment_lengths: tuple[float, ...] = DEFAULT_SEGMENT_LENGTHS_M,
 ) -> TrajectoryMetrics:
-    """RTE, RRE and ATE of ``traj_est`` against the ground truth ``traj_ref`` (see the module doc).
+    """RTE, RRE, RPE, ATE and segment drift of ``traj_est`` against the ground truth ``traj_ref``
+    (see the module doc).
 
     traj_ref, traj_est: evo ``PoseTrajectory3D`` (associated by timestamp) or ``PosePath3D``
-    (associated by index).  delta: pair distance in frames (integer) or metres.  Raises
-    :class:`InputError` for bad arguments, no matched poses, or a degenerate alignment.
+    (associated by index).  delta: pair distance in frames (integer) or metres.  segment_lengths:
+    metres of ground-truth path for the segment drift.  Raises :class:`InputError` for bad
+    arguments, no matched poses, or a degenerate alignment.
     """
     delta = _check_arguments(delta, delta_unit, align, max_diff)
     ref, est, stamps, timed = associate(traj_ref, traj_est, max_diff)
     aligned, T_ref_est, scale = align_trajectory(est, ref, align)
     relative_est = aligned if align == "sim3" else est
-    rte, rre = relative_errors(ref, relative_est, delta, delta_unit, stamps)
+    rte, rre, rpe_full = relative_errors(ref, relative_est, delta, delta_unit, stamps)
     ate = ErrorSeries.from_values(np.linalg.norm(aligned.positions_xyz - ref.positions_xyz, axis=1), stamps)
+    segments = segment_drift(np.array(ref.poses_se3), np.array(relative_est.poses_se3), segment_lengths)
     return TrajectoryMetrics(
         rte=rte,
         rre=rre,
+        rpe_full=rpe_full,
         ate=ate,
         matched_poses=int(ref.num_poses),
         align=align,
@@ -170,6 +191,7 @@ def evaluate(
         timed=timed,
         ref_xyz=np.array(ref.positions_xyz),
         est_xyz=np.array(aligned.positions_xyz),
+        segments=segments,
     )
 
 
@@ -221,18 +243,22 @@ def align_trajectory(est: PosePath3D, ref: PosePath3D, align: str) -> tuple[Pose
     return aligned, lie_algebra.sim3(R, t, s), float(s)
 
 
+RELATIVE_RELATIONS = ("translation_part", "rotation_angle_deg", "full_transformation")
+"""evo ``PoseRelation`` names of RTE, RRE and RPE (full), in the order :func:`relative_errors` returns them."""
+
+
 def relative_errors(
     ref: PosePath3D, est: PosePath3D, delta: float, delta_unit: str, stamps: np.ndarray
-) -> tuple[ErrorSeries, ErrorSeries]:
-    """(RTE (m), RRE (deg)) of matched trajectories with evo's ``metrics.RPE``; stamps: (N,) per pose,
-    each error gets the stamp of the later pose of its pair."""
+) -> tuple[ErrorSeries, ErrorSeries, ErrorSeries]:
+    """(RTE (m), RRE (deg), RPE full (unitless)) of matched trajectories with evo's ``metrics.RPE``;
+    stamps: (N,) per pose, each error gets the stamp of the later pose of its pair."""
     from evo.core import filters, metrics
     from evo.core.units import Unit
 
     unit = {"f": Unit.frames, "m": Unit.meters}[delta_unit]
     series = []
-    for relation in (metrics.PoseRelation.translation_part, metrics.PoseRelation.rotation_angle_deg):
-        rpe = metrics.RPE(relation, delta, unit)
+    for name in RELATIVE_RELATIONS:
+        rpe = metrics.RPE(metrics.PoseRelation[name], delta, unit)
         try:
             rpe.process_data((ref, est))
         except (filters.FilterException, metrics.MetricsException) as exc:
@@ -240,7 +266,7 @@ def relative_errors(
                 f"cannot compute relative errors of {_name(est, 'estimate')} with delta {delta} {delta_unit}: {exc}"
             ) from exc
         series.append(ErrorSeries.from_values(rpe.error, stamps[rpe.delta_ids]))
-    return series[0], series[1]
+    return tuple(series)
 
 
 def _check_arguments(delta: float, delta_unit: str, align: str, max_diff: float) -> float:

@@ -123,6 +123,34 @@ def plot_error_over_time(
     return _save(fig, path)
 
 
+def plot_segment_errors(
+    lengths_m: np.ndarray,
+    t_rel_pct: np.ndarray,
+    r_rel_deg_per_100m: np.ndarray,
+    path: str | Path,
+    *,
+    t_overall: float | None = None,
+    r_overall: float | None = None,
+    title: str = "Segment drift (KITTI odometry metric)",
+) -> Path:
+    """Translation drift (%) and rotation drift (deg / 100 m) against segment length (m), stacked, with
+    the pooled figures as dashed lines; all inputs (L,) per segment length. Writes a PNG."""
+    fig, (ax_t, ax_r) = _figure(rows=2)
+    for ax, values, overall, label in (
+        (ax_t, t_rel_pct, t_overall, "t_rel (%)"), (ax_r, r_rel_deg_per_100m, r_overall, "r_rel (deg / 100 m)")
+    ):
+        ax.plot(lengths_m, values, marker="s", label=label.split(" ")[0], **ERROR_STYLE)
+        if overall is not None:
+            ax.axhline(overall, label="all segments", **RMSE_STYLE)
+        ax.set_ylabel(label)
+        ax.set_ylim(bottom=0.0)
+        ax.grid(True, alpha=0.3)
+        ax.legend(loc="upper right")
+    ax_t.set_title(title)
+    ax_r.set_xlabel("segment length (m of ground-truth path)")
+    return _save(fig, path)
+
+
 def _error_axes(ax: Axes, x: np.ndarray, errors: np.ndarray, y_label: str) -> None:
     errors = np.asarray(errors, dtype=np.float64)
     ax.plot(x, errors, label=y_label.split(" ")[0], **ERROR_STYLE)

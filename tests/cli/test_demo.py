@@ -74,7 +74,7 @@ class TestDemoRun:
         report = out / demo.REPORT_DIR
         metrics = json.loads((report / "metrics.json").read_text())
         run_metrics = json.loads((out / "run.json").read_text())["metrics"]
-        for key in ("rte_m", "rre_deg", "ate_m"):
+        for key in ("rte_m", "rre_deg", "rpe_full", "ate_m"):
             assert metrics[key]["rmse"] == pytest.approx(run_metrics[key]["rmse"], rel=1e-9, abs=1e-12)
         assert metrics["matched_poses"] == FRAMES
         assert (report / "report.md").is_file()
@@ -88,6 +88,7 @@ class TestDemoRun:
         assert f"{run_json['tracking_fps']:.1f} fps tracking" in stdout
         assert f"RTE {metrics['rte_m']['rmse']:.4f} m/frame" in stdout
         assert f"RRE {metrics['rre_deg']['rmse']:.4f} deg/frame" in stdout
+        assert f"RPE {metrics['rpe_full']['rmse']:.4f}," in stdout
         assert f"ATE {metrics['ate_m']['rmse']:.4f} m" in stdout
         assert str(out / demo.REPORT_DIR / "report.md") in stdout and str(rrd) in stdout
 

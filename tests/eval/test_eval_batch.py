@@ -42,7 +42,7 @@ def tool(load_tool):
 def test_tool_on_layout(layout, tool, capsys):
     out = layout / "tables"
     assert tool.main(["--runs", str(layout / "runs"), "--sequences", str(layout / "sequences"),
-                             "--out", str(out)]) == 0
+                      "--out", str(out), "--segment-lengths", "1,2"]) == 0
     md = (out / "rte_rre.md").read_text()
     assert md in capsys.readouterr().out
     rows = list(csv.DictReader(io.StringIO((out / "rte_rre.csv").read_text())))
@@ -52,14 +52,32 @@ def test_tool_on_layout(layout, tool, capsys):
     crashed, good, worse, no_gt = rows
     assert "crashed/trajectory.tum does not exist" in crashed["error"] and crashed["rte_rmse_m"] == ""
     assert "seqB/groundtruth.tum does not exist" in no_gt["error"]
-    expected = evaluate_files(layout / "sequences/seqA/groundtruth.tum", layout / "runs/seqA/good/trajectory.tum")
+    expected = evaluate_files(layout / "sequences/seqA/groundtruth.tum", layout / "runs/seqA/good/trajectory.tum",
+                              segment_lengths=(1.0, 2.0))
     assert float(good["rte_rmse_m"]) == pytest.approx(expected.rte.stats.rmse, rel=1e-12)
     assert float(good["ate_max_m"]) == pytest.approx(expected.ate.stats.max, rel=1e-12)
+    assert float(good["rpe_full_rmse"]) == pytest.approx(expected.rpe_full.stats.rmse, rel=1e-12)
+    assert float(good["t_rel_pct"]) == pytest.approx(expected.segments.t_rel_pct, rel=1e-12)
+    assert float(good["r_rel_deg_per_100m"]) == pytest.approx(expected.segments.r_rel_deg_per_100m, rel=1e-12)
+    assert int(good["segments"]) == expected.segments.first.size
     assert float(worse["rte_rmse_m"]) == pytest.approx(10 * float(good["rte_rmse_m"]), rel=1e-6)
     assert int(good["matched_poses"]) == N and good["error"] == ""
     md_lines = md.splitlines()
     assert len(md_lines) == 2 + len(rows)
     assert f"| seqA | good | {N} | {expected.rte.stats.rmse:.6f} |" in md
+    assert "| RPE rmse | ATE rmse (m) | t_rel (%) | r_rel (deg/100 m) | note |" in md
+    assert (f"| {expected.rpe_full.stats.rmse:.6f} | {expected.ate.stats.rmse:.6f} | "
+            f"{expected.segments.t_rel_pct:.4f} | {expected.segments.r_rel_deg_per_100m:.4f} |") in md
+
+
+def test_markdown_and_csv_without_segments(layout):
+    # The default KITTI lengths (100–800 m) are far longer than these paths of about 10 m.
+    entries = batch.discover_runs(layout / "runs", layout / "sequences")
+    rows = [r for r in batch.evaluate_many(entries, progress=False) if r.metrics is not None]
+    assert rows and all("segments" not in r.metrics for r in rows)
+    assert f"| {batch.NO_SEGMENTS} | {batch.NO_SEGMENTS} |  |" in batch.rows_to_markdown(rows)
+    records = list(csv.DictReader(io.StringIO(batch.rows_to_csv(rows))))
+    assert all(r["t_rel_pct"] == r["segments"] == "" and r["rpe_full_rmse"] for r in records)
 
 
 def test_tool_nothing_evaluated(tmp_path, tool, capsys):

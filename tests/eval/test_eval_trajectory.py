@@ -37,7 +37,7 @@ class TestEvaluate:
     def test_perfect_estimate_has_zero_errors(self, gt_poses):
         m = evaluate(timed(gt_poses), timed(gt_poses))
         assert m.matched_poses == N
-        for series in (m.rte, m.rre, m.ate):
+        for series in (m.rte, m.rre, m.rpe_full, m.ate):
             assert series.stats.max < 1e-9
 
     def test_known_constant_step_error(self, gt_poses):
@@ -50,6 +50,9 @@ class TestEvaluate:
         np.testing.assert_allclose(m.rre.values, STEP_ANGLE_DEG, rtol=1e-9)
         assert m.rte.stats.rmse == pytest.approx(0.005, rel=1e-9)
         assert m.rre.stats.median == pytest.approx(STEP_ANGLE_DEG, rel=1e-9)
+        # ‖E − I‖_F² = ‖t‖² + ‖R − I‖_F² = ‖t‖² + 4 (1 − cos θ): the paper's "RPE" column.
+        theta = np.deg2rad(STEP_ANGLE_DEG)
+        np.testing.assert_allclose(m.rpe_full.values, np.sqrt(0.005**2 + 4 * (1 - np.cos(theta))), rtol=1e-9)
         # Errors are stamped with the later pose of each pair.
         np.testing.assert_array_equal(m.rte.stamps, stamps(N)[1:])
 
@@ -145,12 +148,45 @@ class TestEvaluate:
             evaluate(timed(same), timed(same))
 
 
+class TestRpeFull:
+    """RPE (full) = evo's ``metrics.RPE`` with ``PoseRelation.full_transformation``: ‖E − I‖, unitless."""
+
+    @pytest.mark.parametrize("align, delta, unit", [("se3", 1, "f"), ("sim3", 2, "f"), ("none", 0.5, "m")])
+    def test_equal_to_evo_api(self, gt_poses, align, delta, unit):
+        from evo.core import metrics, sync
+        from evo.core.units import Unit
+
+        E = make_pose(exp_so3(np.array([0.004, -0.01, 0.02])), np.array([0.01, 0.003, -0.02]))
+        ref, est = timed(gt_poses), timed(with_step_error(gt_poses, E))
+        est.scale(0.9)
+        m = evaluate(ref, est, delta=delta, delta_unit=unit, align=align)
+        evo_ref, evo_est = sync.associate_trajectories(ref, est)
+        if align == "sim3":
+            evo_est.align(evo_ref, correct_scale=True)
+        rpe = metrics.RPE(metrics.PoseRelation.full_transformation, delta, {"f": Unit.frames, "m": Unit.meters}[unit])
+        rpe.process_data((evo_ref, evo_est))
+        np.testing.assert_array_equal(m.rpe_full.values, rpe.error)
+        stats = rpe.get_all_statistics()
+        for name in ("rmse", "mean", "median", "max"):
+            assert getattr(m.rpe_full.stats, name) == pytest.approx(stats[name], rel=1e-12)
+        assert m.rpe_full.stats.count == m.rte.stats.count
+        np.testing.assert_array_equal(m.rpe_full.stamps, m.rte.stamps)
+
+    def test_close_to_the_papers_approximation(self, gt_poses):
+        # sqrt(RTE² + 2 θ²) for small angles: the paper's RPE 1.30e-2 from RTE 1.24e-2 and ROE 0.127°.
+        E = make_pose(exp_so3(np.deg2rad(0.127) * np.array([0.0, 1.0, 0.0])), np.array([0.0124, 0.0, 0.0]))
+        m = evaluate(timed(gt_poses), timed(with_step_error(gt_poses, E)))
+        assert m.rpe_full.stats.rmse == pytest.approx(np.hypot(0.0124, np.sqrt(2) * np.deg2rad(0.127)), rel=1e-6)
+        assert f"{m.rpe_full.stats.rmse:.2e}" == "1.28e-02"
+
+
 class TestToDict:
     def test_documented_keys_json_ready(self, gt_poses):
         m = evaluate(timed(gt_poses), timed(rigid() @ gt_poses), align="sim3")
         d = json.loads(json.dumps(m.to_dict()))
-        assert list(d) == ["rte_m", "rre_deg", "ate_m", "matched_poses", "align", "scale", "delta", "delta_unit"]
-        for key in ("rte_m", "rre_deg", "ate_m"):
+        assert list(d) == ["rte_m", "rre_deg", "rpe_full", "ate_m", "matched_poses", "align", "scale", "delta",
+                           "delta_unit"]  # no "segments": the path is far shorter than 100 m
+        for key in ("rte_m", "rre_deg", "rpe_full", "ate_m"):
             assert list(d[key]) == ["rmse", "mean", "median", "max", "count"]
         assert d["rte_m"]["count"] == N - 1 and d["ate_m"]["count"] == N == d["matched_poses"]
         assert (d["align"], d["delta"], d["delta_unit"]) == ("sim3", 1, "f")

@@ -1,4 +1,4 @@
-"""Our RTE / RRE / ATE on TUM fr1_xyz equal those of evo's own command-line tools.
+"""Our RTE / RRE / RPE (full) / ATE on TUM fr1_xyz equal those of evo's own command-line tools.
 
 The evo CLIs (``evo_rpe``, ``evo_ape`` next to this Python) run once per configuration, in
 parallel, with ``--save_results`` to a zip whose ``stats.json`` / ``*.npy`` hold full precision
@@ -29,19 +29,22 @@ STATS = ("rmse", "mean", "median", "max")
 EVO_CONFIGS = {
     "rte_f1": ("evo_rpe", "-r", "trans_part", "-d", "1", "-u", "f"),
     "rre_f1": ("evo_rpe", "-r", "angle_deg", "-d", "1", "-u", "f"),
+    "rpe_f1": ("evo_rpe", "-r", "full", "-d", "1", "-u", "f"),
     "rte_f1_sim3": ("evo_rpe", "-r", "trans_part", "-d", "1", "-u", "f", "-as"),
+    "rpe_f1_sim3": ("evo_rpe", "-r", "full", "-d", "1", "-u", "f", "-as"),
     "rte_m01": ("evo_rpe", "-r", "trans_part", "-d", "0.1", "-u", "m"),
     "rre_m01": ("evo_rpe", "-r", "angle_deg", "-d", "0.1", "-u", "m"),
+    "rpe_m01": ("evo_rpe", "-r", "full", "-d", "0.1", "-u", "m"),
     "ate_se3": ("evo_ape", "-r", "trans_part", "-a"),
     "ate_sim3": ("evo_ape", "-r", "trans_part", "-as"),
     "ate_none": ("evo_ape", "-r", "trans_part"),
 }
 CASES = {
-    # (align, delta, delta_unit): evo configurations giving (RTE, RRE, ATE)
-    ("se3", 1, "f"): ("rte_f1", "rre_f1", "ate_se3"),
-    ("none", 1, "f"): ("rte_f1", "rre_f1", "ate_none"),
-    ("sim3", 1, "f"): ("rte_f1_sim3", "rre_f1", "ate_sim3"),  # a rotation angle does not depend on scale
-    ("se3", 0.1, "m"): ("rte_m01", "rre_m01", "ate_se3"),
+    # (align, delta, delta_unit): evo configurations giving (RTE, RRE, RPE full, ATE)
+    ("se3", 1, "f"): ("rte_f1", "rre_f1", "rpe_f1", "ate_se3"),
+    ("none", 1, "f"): ("rte_f1", "rre_f1", "rpe_f1", "ate_none"),
+    ("sim3", 1, "f"): ("rte_f1_sim3", "rre_f1", "rpe_f1_sim3", "ate_sim3"),  # an angle does not depend on scale
+    ("se3", 0.1, "m"): ("rte_m01", "rre_m01", "rpe_m01", "ate_se3"),
 }
 
 
@@ -79,7 +82,7 @@ def evo_results(tmp_path_factory):
 def test_equal_to_evo_cli(evo_results, case):
     align, delta, unit = case
     ours = evaluate_files(FR1_GT, FR1_EST, delta=delta, delta_unit=unit, align=align)
-    for series, config in zip((ours.rte, ours.rre, ours.ate), CASES[case]):
+    for series, config in zip((ours.rte, ours.rre, ours.rpe_full, ours.ate), CASES[case]):
         stats, errors, stamps = evo_results[config]
         for stat in STATS:
             assert getattr(series.stats, stat) == pytest.approx(stats[stat], rel=REL_TOL), (config, stat)

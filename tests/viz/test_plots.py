@@ -65,6 +65,11 @@ class TestPlots:
         t = np.arange(N) * 0.1
         check_png(plots.plot_error_over_time(t, 0.01 + t**2, tmp_path / "ate.png"))
 
+    def test_segment_errors(self, tmp_path):
+        lengths = np.arange(1.0, 9.0)
+        check_png(plots.plot_segment_errors(lengths, 2.0 / lengths, 50.0 / lengths, tmp_path / "seg.png",
+                                            t_overall=0.6, r_overall=15.0))
+
     def test_bad_view(self, tmp_path, path_xyz):
         with pytest.raises(InputError, match="view"):
             plots.plot_trajectory_view(*path_xyz, tmp_path / "x.png", view="front")

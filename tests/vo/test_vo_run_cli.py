@@ -41,7 +41,8 @@ class TestRun:
         assert len((out / "trajectory_kitti.txt").read_text().splitlines()) == FRAMES
         run = json.loads((out / "run.json").read_text())
         assert run["frames"] == FRAMES and run["lost"] == 0 and run["config"]["stereo"] == "gt"
-        assert {"rte_m", "rre_deg", "ate_m"} <= set(run["metrics"])
+        assert {"rte_m", "rre_deg", "rpe_full", "ate_m"} <= set(run["metrics"])
+        assert "segments" not in run["metrics"]  # a few metres of path, KITTI's lengths are 100–800 m
         assert run["metrics"]["rte_m"]["rmse"] < 0.003
         assert run["map_metrics"]["accuracy_mean_m"] < 0.01
         assert run["map_metrics"]["completeness_visible"] > 0.15  # far walls: depth σ too large at 128 rows
@@ -51,7 +52,7 @@ class TestRun:
         assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "gt", "--max-frames", "4",
                      "--no-map"]) == 0
         text = capsys.readouterr().out
-        assert "RTE" in text and "RRE" in text and "ATE" in text
+        assert "RTE" in text and "RRE" in text and "RPE" in text and "ATE" in text
         assert len((tmp_path / "o" / "frames.jsonl").read_text().splitlines()) == 4
         assert not (tmp_path / "o" / "map_mesh.ply").exists()
 
