@@ -16,7 +16,7 @@ def register(subparsers) -> None:
         description=(
             "RTE/RRE/RPE = evo_rpe translation part / rotation angle (deg) / full (||E - I||) over pose pairs "
             "DELTA apart; ATE = evo_ape translation part after alignment; segment drift = the KITTI odometry "
-            "benchmark's t_rel (%%) and r_rel (deg/100 m) over segments of --segment-lengths metres of "
+            "benchmark's t_rel (%) and r_rel (deg/100 m) over segments of --segment-lengths metres of "
             "ground-truth path. Poses are associated by timestamp (KITTI files have none: by index, equal "
             "lengths required)."
         ),
@@ -24,7 +24,7 @@ def register(subparsers) -> None:
     p.add_argument("gt", help="ground-truth trajectory file (TUM, KITTI or EuRoC csv)")
     p.add_argument("est", help="estimated trajectory file (TUM, KITTI or EuRoC csv)")
     p.add_argument("--out", help="write metrics.json, PNG figures and report.md into this folder")
-    p.add_argument("--delta", type=float, default=DEFAULT_DELTA, help="pair distance for RTE/RRE (default 1)")
+    p.add_argument("--delta", type=float, default=DEFAULT_DELTA, help="pair distance for RTE/RRE/RPE (default 1)")
     p.add_argument("--delta-unit", choices=DELTA_UNITS, default="f", help="f = frames (default), m = metres of path")
     p.add_argument("--align", choices=ALIGN_METHODS, default="se3", help="alignment before ATE (default se3)")
     p.add_argument(
