@@ -32,6 +32,9 @@ SIDE_FACES = (0, 1, 2, 3)
 NORMALISED_MID, NORMALISED_GAIN = 128.0, 40.0
 """Locally normalised faces are stored as uint8 (what DIS takes): MID + GAIN · z, clipped."""
 
+MIN_FLOW_SIDE = 12
+"""DIS optical flow needs faces at least this many pixels wide (besides the borders)."""
+
 NORMALISE_FLOOR = 4.0
 """Grey-level spread added to the local standard deviation (keeps flat, noisy areas flat)."""
 
@@ -117,7 +120,9 @@ def match_top_bottom(top: np.ndarray, bottom: np.ndarray, projector: CubemapProj
     camera frame, rays_bottom (N, 3) in the bottom camera frame).
 
     projector: ``side_face_projector`` for the images' size; valid_bottom: optional (H, W) bool,
-    False where no match may be taken (a mask)."""
+    False where no match may be taken (a mask).  Images too small to match give no matches."""
+    if projector.cfg.face_size < MIN_FLOW_SIDE + 2 * config.border_px:
+        return np.zeros((0, 3)), np.zeros((0, 3))
     top_faces, bottom_faces = _faces(top, projector, config), _faces(bottom, projector, config)
     valid = projector.face_valid
     if valid_bottom is not None:

@@ -30,6 +30,12 @@ from omnivo.io.sequence import Sequence
 
 from .matches import RigMatchConfig, match_top_bottom, side_face_projector
 
+MISALIGNMENT_LIMIT_PX = 0.3
+"""Above this median column misalignment, ``omnivo info`` recommends ``omnivo calibrate``."""
+
+CHECK_FRAMES = 3
+"""Frames ``measure_misalignment`` uses by default."""
+
 BACKUP_SUFFIX = ".bak"
 """``--write`` keeps the previous calib.yaml as calib.yaml.bak."""
 
@@ -129,6 +135,20 @@ def calibrate_sequence(seq: Sequence, config: CalibrateConfig = CalibrateConfig(
     except RigCalibrationError as e:
         raise SequenceError(f"{seq.root}: cannot calibrate the rig from {len(indices)} frames: {e}") from None
     return dataclasses.replace(result, frames=indices, seconds=time.perf_counter() - t0)
+
+
+def measure_misalignment(seq: Sequence, frames: int = CHECK_FRAMES,
+                         config: RigMatchConfig = RigMatchConfig()) -> tuple[float, int]:
+    """Median |column misalignment| (pixels) of the top-bottom matches of ``frames`` frames after
+    rectifying with the sequence's own calib.yaml → (pixels, number of matches); NaN without
+    matches.  Estimates nothing: it says whether calib.yaml fits the images."""
+    calib = seq.calib
+    R, t = calib.extrinsics()
+    pairs = [(seq[i].top, seq[i].bottom) for i in frame_indices(len(seq), frames)]
+    rays_top, rays_bottom = pooled_matches(pairs, calib, R, t, config)
+    if len(rays_top) == 0:
+        return float("nan"), 0
+    return _median_misalignment(R, t, rays_top, rays_bottom, calib.width), len(rays_top)
 
 
 def write_rig_block(root: str | Path, calib: Calib, extrinsics: RigExtrinsics) -> Path:

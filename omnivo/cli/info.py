@@ -4,13 +4,20 @@ from __future__ import annotations
 
 import json
 
+import math
+
+from omnivo.calib.sequence import CHECK_FRAMES, MISALIGNMENT_LIMIT_PX, measure_misalignment
 from omnivo.io.info import SequenceInfo, sequence_info
+from omnivo.io.sequence import open_sequence
 
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("info", help="check a sequence folder and summarise it")
     p.add_argument("sequence", help="sequence folder (calib.yaml, top/, bottom/, ...)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--no-rig-check", action="store_true",
+                   help=f"skip measuring the column misalignment of {CHECK_FRAMES} frames (top-bottom matches "
+                        "after rectifying with calib.yaml)")
     p.set_defaults(func=run)
 
 
@@ -40,7 +47,25 @@ def format_info(info: SequenceInfo) -> str:
     return "\n".join(f"{key + ':':<{width + 1}} {value}" for key, value in rows)
 
 
+def rig_check_line(pixels: float, matches: int) -> str:
+    """The rig line of ``omnivo info``: the measured misalignment and, above the limit, the advice."""
+    if math.isnan(pixels):
+        return "rig check: no top-bottom matches (images too small or without texture)"
+    line = f"rig check: column misalignment {pixels:.2f} px (median of {matches} top-bottom matches)"
+    if pixels > MISALIGNMENT_LIMIT_PX:
+        line += (f"; above {MISALIGNMENT_LIMIT_PX} px: calib.yaml does not fit this rig, run "
+                 "'omnivo calibrate SEQ --write'")
+    return line
+
+
 def run(args) -> int:
     info = sequence_info(args.sequence)
-    print(json.dumps(info.to_dict(), indent=2) if args.json else format_info(info))
+    check = None if args.no_rig_check else measure_misalignment(open_sequence(args.sequence))
+    if args.json:
+        out = info.to_dict()
+        if check is not None:
+            out["column_misalignment_px"] = None if math.isnan(check[0]) else check[0]
+        print(json.dumps(out, indent=2))
+    else:
+        print(format_info(info) + ("" if check is None else "\n" + rig_check_line(*check)))
     return 0

@@ -1,5 +1,6 @@
-"""``omnivo calibrate`` end to end on a sequence folder of the sphere world."""
+"""``omnivo calibrate`` and ``omnivo info``'s rig check end to end on sequence folders of the sphere world."""
 
+import json
 import numpy as np
 import pytest
 
@@ -53,3 +54,21 @@ def test_blank_sequence_is_one_line_error(tmp_path, capsys):
     err = capsys.readouterr().err.strip()
     assert err.startswith(f"omnivo: error: {root}: cannot calibrate the rig from 1 frames: too few matches")
     assert "\n" not in err
+
+
+def test_info_recommends_calibrate_for_a_turned_rig(tmp_path, capsys):
+    root = tmp_path / "turned_ideal_calib"
+    with SequenceWriter(root, Calib(0.2)) as writer:
+        writer.add(sphere_image(H, W, R_TURNED, T_OFF), sphere_image(H, W))
+    assert main(["info", str(root)]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    pixels = float(line.split("misalignment ")[1].split(" px")[0])
+    assert pixels > 1.0 and "run 'omnivo calibrate SEQ --write'" in line
+
+
+def test_info_is_quiet_for_a_fitting_calib(tmp_path, capsys):
+    root = tmp_path / "ideal"
+    with SequenceWriter(root, Calib(0.2)) as writer:
+        writer.add(sphere_image(H, W, np.eye(3), np.array([0.0, -0.2, 0.0])), sphere_image(H, W))
+    assert main(["info", str(root), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["column_misalignment_px"] < 0.1
