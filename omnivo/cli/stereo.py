@@ -3,7 +3,10 @@
 Writes, for each frame, ``DIR/<frame name without extension>/``:
 
 - ``disparity.npy`` (float32 px), ``depth.npy`` (float32 m, 0 = invalid), ``uncertainty.npy``
-  (float32 px, +inf where invalid), as in ``shared/CONVENTIONS.md``;
+  (float32 px, +inf where invalid), as in ``shared/CONVENTIONS.md``, for the bottom camera.  A rig
+  with a ``rig:`` block in calib.yaml is rectified before stereo: depth and uncertainty are still
+  for the ORIGINAL bottom camera, and its disparity, which only exists in the rectified frame, is
+  written as ``disparity_rectified.npy`` / ``.png`` (on the rectified bottom image) instead;
 - ``disparity.png``, ``depth.png``, ``uncertainty.png``: colour maps (``omnivo.viz.colormaps``,
   invalid pixels black) on fixed scales, the same for every frame of a rig, so colours compare
   across frames: disparity 0 … the disparity of :data:`DISPLAY_NEAR_DEPTH_M` at the horizon,
@@ -23,6 +26,7 @@ import numpy as np
 
 from omnivo.errors import InputError
 from omnivo.geometry.erp import lat_range
+from omnivo.geometry.rig import Rig
 from omnivo.geometry.spherical_stereo import depth_to_disparity, depth_to_points
 
 DISPLAY_NEAR_DEPTH_M = 1.0
@@ -80,10 +84,14 @@ def write_frame_outputs(folder: Path, result, bottom: np.ndarray, calib) -> None
     from omnivo.viz.colormaps import colorize_depth, colorize_disparity, colorize_uncertainty
 
     folder.mkdir(parents=True, exist_ok=True)
-    for name in MAP_NAMES:
+    rectified = result.disparity_rectified is not None
+    disparity_name = "disparity_rectified" if rectified else "disparity"
+    disparity = result.disparity_rectified if rectified else result.disparity
+    np.save(folder / f"{disparity_name}.npy", disparity)
+    for name in MAP_NAMES[1:]:
         np.save(folder / f"{name}.npy", getattr(result, name))
     vmax = display_max_disparity(calib, bottom.shape[0])
-    write_rgb(folder / "disparity.png", colorize_disparity(result.disparity, result.valid, vmax=vmax))
+    write_rgb(folder / f"{disparity_name}.png", colorize_disparity(disparity, disparity > 0, vmax=vmax))
     write_rgb(folder / "depth.png", colorize_depth(result.depth, DISPLAY_NEAR_DEPTH_M, DISPLAY_FAR_DEPTH_M))
     lo, hi = DISPLAY_UNCERTAINTY_PX
     write_rgb(folder / "uncertainty.png", colorize_uncertainty(result.uncertainty, result.valid, lo, hi))
@@ -111,7 +119,12 @@ def _image_pair_source(top_path: str, bottom_path: str, baseline: float | None, 
         raise InputError("--baseline (m) is required with a TOP BOTTOM image pair")
     calib = Calib(baseline=baseline, fov_deg=None if fov_deg is None else tuple(fov_deg))
     name = Path(bottom_path).stem
-    return calib, [(name, lambda: (read_rgb(top_path), read_rgb(bottom_path)))]
+    top, bottom = read_rgb(top_path), read_rgb(bottom_path)
+    if top.shape != bottom.shape:
+        raise InputError(f"{top_path} is {top.shape[1]}x{top.shape[0]} but {bottom_path} is "
+                         f"{bottom.shape[1]}x{bottom.shape[0]}")
+    rig = Rig(bottom.shape[0], bottom.shape[1], calib.baseline, calib.fov_deg)
+    return calib, rig, [(name, lambda: (top, bottom))]
 
 
 def _sequence_source(path: str, frames: str | None):
@@ -125,7 +138,7 @@ def _sequence_source(path: str, frames: str | None):
             return frame.top, frame.bottom
         return read
 
-    return seq.calib, [(seq.names[i], loader(i)) for i in parse_frames(frames, len(seq))]
+    return seq.calib, seq.rig, [(seq.names[i], loader(i)) for i in parse_frames(frames, len(seq))]
 
 
 def stereo_to_folder(inputs: list[str], out: str | Path, backend: str = "sgbm", *, baseline=None,
@@ -138,22 +151,23 @@ def stereo_to_folder(inputs: list[str], out: str | Path, backend: str = "sgbm", 
     from tqdm import tqdm
 
     from omnivo.stereo import load
+    from omnivo.stereo.rig_stereo import match_rig
 
     if len(inputs) == 1:
         if baseline is not None or fov_deg is not None:
             raise InputError("--baseline/--fov apply to a TOP BOTTOM pair; a sequence has calib.yaml")
-        calib, items = _sequence_source(inputs[0], frames)
+        calib, rig, items = _sequence_source(inputs[0], frames)
     elif len(inputs) == 2:
         if frames is not None:
             raise InputError("--frames applies to a sequence, not to a TOP BOTTOM pair")
-        calib, items = _image_pair_source(inputs[0], inputs[1], baseline, fov_deg)
+        calib, rig, items = _image_pair_source(inputs[0], inputs[1], baseline, fov_deg)
     else:
         raise InputError(f"expected SEQ or TOP BOTTOM, got {len(inputs)} paths")
     matcher = load(backend, **(config or {}))
     summary = StereoRunSummary(out=Path(out), backend=backend)
     for name, read in tqdm(items, desc=f"stereo {backend}", unit="frame", disable=not progress):
         top, bottom = read()
-        result = matcher(top, bottom, calib)
+        result = match_rig(matcher, top, bottom, rig)
         write_frame_outputs(summary.out / name, result, bottom, calib)
         summary.frames.append(name)
         summary.valid_share.append(float(result.valid.mean()))

@@ -24,6 +24,7 @@ from typing import Callable, Iterator, Union
 import numpy as np
 
 from omnivo.errors import InputError, SequenceError
+from omnivo.geometry.rig import Rig
 from omnivo.io.calib import CALIB_FILE, Calib, load_calib, save_calib
 from omnivo.io.images import IMAGE_SUFFIXES, image_size, read_mask, read_rgb, write_mask, write_rgb
 from omnivo.io.trajectory import read_tum, write_tum
@@ -173,7 +174,7 @@ class Sequence:
     names: frame names (image file names without extension, sorted); timestamps: (N,) s;
     gt_poses: (N, 4, 4) T_world_cam or None; has_depth; scene_mesh_path: Path or None;
     masks: {"top": (H, W) bool, "bottom": (H, W) bool} valid pixels (all True without a mask file);
-    has_masks: whether any mask file exists;
+    has_masks: whether any mask file exists; rig: the :class:`Rig` built from calib.yaml and the masks;
     fps: calib.fps, else the mean rate of timestamps.txt, else DEFAULT_FPS.
     ``len(seq)``, ``seq[i]`` (a :class:`Frame`, negative i allowed) and iteration.
     """
@@ -196,6 +197,7 @@ class Sequence:
         mesh = self.root / SCENE_MESH_FILE
         self.scene_mesh_path = mesh if mesh.is_file() else None
         self.masks, self.has_masks = self._load_masks()
+        self._rig: Rig | None = None
 
     def _match_images(self) -> list[str]:
         folders = {}
@@ -287,6 +289,17 @@ class Sequence:
                                     f"{shape[1]}x{shape[0]}")
             masks[camera], found = mask, True
         return masks, found
+
+    @property
+    def rig(self) -> Rig:
+        """The sequence's :class:`~omnivo.geometry.rig.Rig` (size, field of view, baseline, the
+        ``rig:`` block's extrinsics, the masks), built once."""
+        if self._rig is None:
+            R, t = (None, None) if self.calib.rig is None else self.calib.extrinsics()
+            masks = self.masks if self.has_masks else {"top": None, "bottom": None}
+            self._rig = Rig(self.calib.height, self.calib.width, self.calib.baseline, self.calib.fov_deg, R, t,
+                            mask_top=masks["top"], mask_bottom=masks["bottom"])
+        return self._rig
 
     def _depth_path(self, i: int) -> Path:
         return self.root / DEPTH_DIR / f"{self.names[i]}.npy"

@@ -42,12 +42,16 @@ class StereoResult:
 
     disparity: float32 px (≥ 0; 0 where invalid). depth: float32 radial metres (0 = invalid).
     uncertainty: float32 disparity px (+inf where invalid). valid: bool.
+    disparity_rectified: for a non-ideal rig (``stereo.rig_stereo``), the matcher's disparity on the
+    RECTIFIED bottom image (``disparity`` is then the one an ideal rig would see from ``depth``);
+    None for an ideal rig.
     """
 
     disparity: np.ndarray
     depth: np.ndarray
     uncertainty: np.ndarray
     valid: np.ndarray
+    disparity_rectified: np.ndarray | None = None
 
     @classmethod
     def from_disparity(cls, disparity, uncertainty, valid, baseline: float, fov_deg=None) -> "StereoResult":

@@ -8,7 +8,7 @@ from omnivo.geometry.poses import euler_rig_rotation, rotation_angle
 from omnivo.geometry.rig_calibration import RigCalibrationError, direction_error_deg
 from omnivo.io.calib import CALIB_FILE, Calib, load_calib, save_calib
 
-from .sphere_world import sphere_image
+from sphere_world import sphere_image
 
 H, W = 128, 256
 R_TURNED = euler_rig_rotation(0.8, -1.2, 1.5)

@@ -9,7 +9,7 @@ from omnivo.geometry.poses import euler_rig_rotation, rotation_angle
 from omnivo.io.calib import CALIB_FILE, Calib, load_calib
 from omnivo.io.sequence import SequenceWriter
 
-from .sphere_world import sphere_image
+from sphere_world import sphere_image
 
 H, W = 128, 256
 R_TURNED = euler_rig_rotation(-1.0, 0.6, 2.0)

@@ -5,7 +5,7 @@ from omnivo.calib.matches import RigMatchConfig, match_top_bottom, normalise_loc
 from omnivo.geometry.poses import euler_rig_rotation, rotation_angle
 from omnivo.geometry.rig_calibration import calibrate_rig, epipolar_residuals
 
-from .sphere_world import sphere_image
+from sphere_world import sphere_image
 
 H, W = 128, 256
 PX_PER_RAD = H / np.pi

@@ -31,3 +31,8 @@ def sphere_image(height: int, width: int, R_bottom_cam=np.eye(3), t_bottom_cam=n
     grey = 0.5 + np.sin(points @ _WAVES.T + _PHASES) @ _AMPLITUDES
     rgb = np.stack([grey, 0.9 * grey + 0.05, 1.1 * grey - 0.05], axis=-1) * gain
     return np.clip(np.rint(rgb * 255), 0, 255).astype(np.uint8)
+
+
+def sphere_depth(height: int, width: int) -> np.ndarray:
+    """(H, W) exact radial depth (m) of the bottom camera (at the origin, identity orientation)."""
+    return _cast(np.zeros(3), ray_grid(height, width))
