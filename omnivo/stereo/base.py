@@ -28,6 +28,7 @@ import numpy as np
 
 from ..errors import ConfigError, InputError
 from ..geometry.erp import fov_radians, lat_range, polar_angle_rows
+from ..geometry.rig import RigGeometry
 
 MAX_CACHED_GEOMETRIES = 4
 """Lookup-table sets kept per matcher (one per distinct image geometry seen recently)."""
@@ -83,16 +84,6 @@ def radial_depth(disparity_px: np.ndarray, baseline: float, fov_deg=None) -> np.
     Negative values mean no valid depth."""
     sin_t, cos_t, rad_per_px = _row_trig(disparity_px.shape[0], fov_deg)
     return (baseline * (sin_t / np.tan(disparity_px * rad_per_px) - cos_t)).astype(np.float32)
-
-
-@dataclass(frozen=True)
-class RigGeometry:
-    """What the lookup tables depend on: image size, field of view (degrees or None), baseline (m)."""
-
-    height: int
-    width: int
-    fov_deg: tuple[float, float, float, float] | None
-    baseline: float
 
 
 def _check_image(name: str, img) -> None:
