@@ -7,8 +7,8 @@ No arguments needed::
 
 It runs the same library function as ``omnivo run`` (default stereo backend, default config), so
 the out folder holds the run's outputs (trajectory.tum, frames.jsonl, map, run.json); with ground
-truth it adds ``report/`` (metrics.json, PNG figures, report.md from ``omnivo.viz.report``) and
-prints RTE / RRE / ATE, the frame rate and where the files are.
+truth it adds ``report/`` (metrics.json, PNG figures, report.md from ``omnivo.viz.report``) of the
+run's own metrics (those of run.json) and prints RTE / RRE / ATE, the frame rate and where the files are.
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ from typing import Any
 
 import omnivo
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
-from omnivo.errors import OmnivoError, SequenceError
+from omnivo.errors import SequenceError
 
 DEFAULT_OUT = Path("omnivo_demo_out")
 SAMPLE_SEQUENCE = Path("sequences") / "sample"
@@ -63,20 +63,15 @@ def _run_odometry(sequence: Path, out: Path, max_frames: int | None, viewer):
     """``omnivo run``'s library function with its defaults (default stereo backend and config)."""
     from omnivo.vo.run import run_sequence
 
-    def on_finish(run, files):
-        if viewer is not None:
-            viewer.log_final(run, mesh=files.get("map_mesh"))
-
     try:
-        return run_sequence(sequence, out, max_frames=max_frames, on_frame=viewer, on_finish=on_finish)
+        return run_sequence(sequence, out, max_frames=max_frames, observer=viewer)
     finally:
         if viewer is not None:
             viewer.close()
 
 
-def _evaluate(sequence: Path, out: Path) -> tuple[Any, Any, str | None]:
-    """``omnivo eval GT EST --out OUT/report`` on the run's trajectory → (metrics, report, error)."""
-    from omnivo.eval.files import evaluate_files
+def _report(sequence: Path, out: Path, summary) -> tuple[Any, Any, str | None]:
+    """The report of the run's own metrics (``omnivo eval GT EST --out OUT/report``) → (metrics, report, error)."""
     from omnivo.viz.report import write_report
     from omnivo.io.sequence import GROUNDTRUTH_FILE
     from omnivo.vo.run import TRAJECTORY_TUM
@@ -84,10 +79,9 @@ def _evaluate(sequence: Path, out: Path) -> tuple[Any, Any, str | None]:
     gt, est = sequence / GROUNDTRUTH_FILE, out / TRAJECTORY_TUM
     if not gt.is_file():
         return None, None, f"no ground truth ({gt} is missing)"
-    try:
-        metrics = evaluate_files(gt, est)
-    except OmnivoError as e:  # e.g. a trajectory too short or too straight to align
-        return None, None, str(e)
+    metrics = summary.evaluation
+    if metrics is None:  # e.g. a trajectory too short or too straight to align
+        return None, None, summary.metrics["error"] if summary.metrics else "fewer than 2 frames to evaluate"
     return metrics, write_report(metrics, out / REPORT_DIR, gt_name=str(gt), est_name=str(est)), None
 
 
@@ -102,13 +96,11 @@ def run_demo(
     rerun: a ``--rerun`` mode (``spawn``, ``serve[:PORT]``, ``save:PATH.rrd``) or None.
     max_frames: only the first N frames.
     """
-    from omnivo.io.sequence import open_sequence
-
     sequence = Path(sequence) if sequence is not None else sample_sequence_path()
     out = Path(out)
-    viewer = attach_rerun(rerun, ground_truth=open_sequence(sequence).gt_poses) if rerun else None
+    viewer = attach_rerun(rerun)
     summary = _run_odometry(sequence, out, max_frames, viewer)
-    metrics, report, error = _evaluate(sequence, out)
+    metrics, report, error = _report(sequence, out, summary)
     rrd = viewer.mode.path if viewer is not None and viewer.mode.kind == "save" else None
     return DemoResult(sequence, out, summary, metrics, report, error, rrd)
 

@@ -1,13 +1,15 @@
 """The ``--rerun MODE`` option shared by ``omnivo run`` and ``omnivo demo``.
 
-The tracker (``omnivo.vo``) never imports the viewer; the command line connects them::
+The tracker (``omnivo.vo``) never imports the viewer; it tells a
+:class:`~omnivo.vo.run.RunObserver` about the run, and the command line plugs the viewer in::
 
-    add_rerun_argument(parser)                       # in register()
-    viewer = attach_rerun(args.rerun, ground_truth=seq.gt_poses)   # in run(): None without --rerun
-    result = <run the tracker>(..., on_frame=viewer)  # viewer(frame_result) logs one frame
-    if viewer is not None:
-        viewer.log_final(result, mesh=out / "map_mesh.ply")   # optimised trajectory + map
-        viewer.close()                                         # serve: waits for Ctrl-C
+    add_rerun_argument(parser)                    # in register()
+    viewer = attach_rerun(args.rerun)             # in run(): None without --rerun
+    try:
+        summary = run_sequence(..., observer=viewer)   # logs every frame, then the optimised
+    finally:                                           # trajectory and the map
+        if viewer is not None:
+            viewer.close()                             # serve: waits for Ctrl-C
 """
 
 from __future__ import annotations
@@ -15,9 +17,10 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
-    import numpy as np
-
-    from omnivo.viz.rerun_view import RerunLogger
+    from omnivo.io.sequence import Sequence
+    from omnivo.viz.rerun_view import RerunLogger, RerunMode
+    from omnivo.vo.odometry import FrameResult
+    from omnivo.vo.run import RunSummary
 
 RERUN_HELP = (
     "live view in rerun: 'spawn' (native viewer), 'serve' or 'serve:PORT' (web viewer, "
@@ -30,14 +33,37 @@ def add_rerun_argument(parser) -> None:
     parser.add_argument("--rerun", metavar="MODE", default=None, help=RERUN_HELP)
 
 
-def attach_rerun(mode: str | None, ground_truth: np.ndarray | None = None) -> RerunLogger | None:
-    """The viewer for ``--rerun MODE`` (a callable taking the tracker's FrameResult), or None.
+class RerunObserver:
+    """The rerun viewer as a :class:`~omnivo.vo.run.RunObserver` of ``run_sequence``.
 
-    ground_truth: (N, 4, 4) poses of frame 0 … N−1 (``Sequence.gt_poses``), drawn with the estimate.
-    An invalid MODE raises InputError naming ``--rerun``.
+    The viewer opens at ``on_start`` with the sequence's ground truth (drawn with the estimate);
+    ``on_finish`` logs the optimised trajectory and the map mesh; ``close`` flushes it (``serve``:
+    keeps serving until Ctrl-C).  An invalid mode raises InputError naming ``--rerun`` at once.
     """
-    if mode is None:
-        return None
-    from omnivo.viz.rerun_view import RerunLogger
 
-    return RerunLogger(mode, ground_truth=ground_truth, hold_serve=True)
+    def __init__(self, mode: str):
+        from omnivo.viz.rerun_view import parse_mode
+
+        self.mode_text = mode
+        self.mode: RerunMode = parse_mode(mode)
+        self.logger: RerunLogger | None = None
+
+    def on_start(self, sequence: Sequence) -> None:
+        from omnivo.viz.rerun_view import RerunLogger
+
+        self.logger = RerunLogger(self.mode_text, ground_truth=sequence.gt_poses, hold_serve=True)
+
+    def on_frame(self, result: FrameResult) -> None:
+        self.logger.log_frame(result)
+
+    def on_finish(self, summary: RunSummary) -> None:
+        self.logger.log_final(summary.run, mesh=summary.files.get("map_mesh"))
+
+    def close(self) -> None:
+        if self.logger is not None:
+            self.logger.close()
+
+
+def attach_rerun(mode: str | None) -> RerunObserver | None:
+    """The viewer for ``--rerun MODE`` (pass it as ``run_sequence(..., observer=…)``), or None."""
+    return None if mode is None else RerunObserver(mode)

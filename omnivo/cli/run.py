@@ -48,20 +48,11 @@ def format_summary(summary) -> str:
 def run(args) -> int:
     from omnivo.vo.run import run_sequence
 
-    viewer = None
-    if args.rerun:
-        from omnivo.io.sequence import open_sequence
-
-        viewer = attach_rerun(args.rerun, ground_truth=open_sequence(args.sequence).gt_poses)
-
-    def on_finish(run_result, files):
-        if viewer is not None:
-            viewer.log_final(run_result, mesh=files.get("map_mesh"))
-
+    viewer = attach_rerun(args.rerun)
     try:
         summary = run_sequence(args.sequence, args.out, stereo=args.stereo, config_path=args.config,
                                max_frames=args.max_frames, build_map=False if args.no_map else None,
-                               progress=not args.quiet, on_frame=viewer, on_finish=on_finish)
+                               progress=not args.quiet, observer=viewer)
     finally:
         if viewer is not None:
             viewer.close()

@@ -16,20 +16,27 @@ A failure or Ctrl-C mid-run still writes the trajectory of the frames done so fa
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import platform
 import time
+from contextlib import closing
 from dataclasses import dataclass, field
 from importlib import metadata
 from pathlib import Path
-from typing import Callable
+from typing import Protocol
 
 import numpy as np
 
+import omnivo.stereo
 from omnivo import __version__
 from omnivo.errors import OmnivoError, SequenceError
+from omnivo.eval.trajectory import TrajectoryMetrics
+from omnivo.io.sequence import Sequence, open_sequence
+from omnivo.mapping.tsdf import TsdfMap
 from .config import OdometryConfig, load_config
 from .odometry import FrameResult, Odometry, RunResult
+from .stream import StreamedFrame, read_ahead
 
 VERSIONED_PACKAGES = ("numpy", "opencv-python-headless", "gtsam", "open3d", "evo", "scipy")
 FRAMES_FILE = "frames.jsonl"
@@ -53,9 +60,13 @@ class RunSummary:
     end_to_end_fps: float
     """Frames per second including the map build and writing the outputs (not the evaluation)."""
     metrics: dict | None
+    """``TrajectoryMetrics.to_dict()`` (``{"error": …}`` when the evaluation failed; None without GT)."""
     map_metrics: dict | None
     files: dict[str, str] = field(default_factory=dict)
     run: RunResult | None = None
+    evaluation: TrajectoryMetrics | None = None
+    """The trajectory metrics themselves (error series, aligned positions: what a report plots);
+    None without ground truth or when the evaluation failed."""
 
     @property
     def poses(self) -> np.ndarray:
@@ -86,10 +97,11 @@ def _frame_line(result: FrameResult) -> str:
     return json.dumps(d)
 
 
-def _trajectory_metrics(seq, run: RunResult) -> dict | None:
-    """``TrajectoryMetrics.to_dict()`` of the run against the ground truth (None without GT)."""
+def _trajectory_metrics(seq, run: RunResult) -> tuple[TrajectoryMetrics | None, dict | None]:
+    """(the metrics, their ``to_dict()``) of the run against the ground truth; (None, None) without
+    GT, (None, {"error": …}) when the evaluation fails."""
     if seq.gt_poses is None or len(run.indices) < 2:
-        return None
+        return None, None
     from evo.core.trajectory import PoseTrajectory3D
 
     from omnivo.eval.trajectory import evaluate
@@ -97,9 +109,10 @@ def _trajectory_metrics(seq, run: RunResult) -> dict | None:
     ref = PoseTrajectory3D(poses_se3=list(seq.gt_poses[run.indices]), timestamps=run.timestamps.copy())
     est = PoseTrajectory3D(poses_se3=list(run.poses), timestamps=run.timestamps.copy())
     try:
-        return evaluate(ref, est).to_dict()
+        metrics = evaluate(ref, est)
     except Exception as exc:  # noqa: BLE001 - a degenerate trajectory (InputError, evo's own errors):
-        return {"error": f"{type(exc).__name__}: {exc}"}  # report it, keep the outputs
+        return None, {"error": f"{type(exc).__name__}: {exc}"}  # report it, keep the outputs
+    return metrics, metrics.to_dict()
 
 
 def _check_inputs(seq, cfg: OdometryConfig) -> None:
@@ -109,131 +122,134 @@ def _check_inputs(seq, cfg: OdometryConfig) -> None:
         raise SequenceError(f"{seq.root}: --stereo gt needs ground-truth depth (a depth/ folder); this sequence has none")
 
 
+class RunObserver(Protocol):
+    """What :func:`run_sequence` tells a watcher (a live viewer) about the run.
+
+    on_start: the opened sequence (its ground truth, calibration), before the first frame;
+    on_frame: every :class:`FrameResult`, as it is tracked;
+    on_finish: the :class:`RunSummary` once the outputs are written (also after a failure or
+    Ctrl-C mid-run, with the partial outputs, before the error is re-raised).
+    """
+
+    def on_start(self, sequence: Sequence) -> None: ...
+
+    def on_frame(self, result: FrameResult) -> None: ...
+
+    def on_finish(self, summary: RunSummary) -> None: ...
+
+
+def with_overrides(config: OdometryConfig, *, stereo: str | None = None,
+                   build_map: bool | None = None) -> OdometryConfig:
+    """A copy of ``config`` with the backend name and the map switch replaced (None = keep);
+    ``config`` itself is not changed."""
+    if stereo is not None:
+        config = dataclasses.replace(config, stereo=stereo)
+    if build_map is not None:
+        config = dataclasses.replace(config, map=dataclasses.replace(config.map, enabled=build_map))
+    return config
+
+
+@dataclass
+class _Job:
+    """One run in progress: its inputs, and what the tracking loop has left so far."""
+
+    seq: Sequence
+    cfg: OdometryConfig
+    out: Path
+    vo: Odometry
+    mapper: TsdfMap | None = None
+    """The TSDF map, created at the first keyframe (None with the map off)."""
+    stage_totals: dict[str, float] = field(default_factory=dict)
+    """Total seconds of the stages outside the tracker (read, stereo)."""
+    interrupted: bool = False
+    error: str | None = None
+
+    @property
+    def failed(self) -> bool:
+        return self.interrupted or self.error is not None
+
+
 def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | None = None,
                  config: OdometryConfig | None = None, config_path: str | Path | None = None,
                  max_frames: int | None = None, build_map: bool | None = None, progress: bool = True,
-                 on_frame: Callable[[FrameResult], None] | None = None,
-                 on_finish: Callable[[RunResult, dict], None] | None = None, evaluate: bool = True,
-                 prefetch: bool = True) -> RunSummary:
+                 observer: RunObserver | None = None, evaluate: bool = True, prefetch: bool = True) -> RunSummary:
     """Track a sequence and write the outputs (see the module docstring).
 
-    stereo overrides ``config.stereo``; build_map overrides ``config.map.enabled``;
-    on_frame is called with every :class:`FrameResult` (a live viewer), on_finish with the
-    :class:`RunResult` and the written files (name → path); evaluate=False skips the metrics;
-    prefetch reads the next frame and computes its stereo in a worker thread while tracking.
+    stereo overrides ``config.stereo``; build_map overrides ``config.map.enabled`` (on a copy, see
+    :func:`with_overrides`); observer is told about the start, every frame and the end (a live
+    viewer); evaluate=False skips the metrics; prefetch reads the next frame and computes its stereo
+    in worker threads while tracking (:mod:`omnivo.vo.stream`).
     """
-    import omnivo.stereo
-    from omnivo.io.sequence import open_sequence
-
-    cfg = config if config is not None else load_config(config_path)
-    if stereo is not None:
-        cfg.stereo = stereo
-    if build_map is not None:
-        cfg.map.enabled = build_map
+    cfg = with_overrides(config if config is not None else load_config(config_path), stereo=stereo,
+                         build_map=build_map)
     seq = open_sequence(sequence)
     _check_inputs(seq, cfg)
-    matcher = omnivo.stereo.load(cfg.stereo, **cfg.stereo_options)
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    job = _Job(seq, cfg, Path(out_dir), Odometry(cfg, omnivo.stereo.load(cfg.stereo, **cfg.stereo_options), seq.calib))
+    job.out.mkdir(parents=True, exist_ok=True)
     n = len(seq) if max_frames is None else min(len(seq), max(int(max_frames), 0))
-    vo = Odometry(cfg, matcher, seq.calib)
-    mapper = None
-    state = {"interrupted": False, "error": None}
-    mappers: list = []
-    stage_totals: dict[str, float] = {}
-    failure: BaseException | None = None
+    if observer is not None:
+        observer.on_start(seq)
     t0 = time.perf_counter()
-    with open(out / FRAMES_FILE, "w", buffering=1) as log:
-        try:
-            _track_all(seq, n, vo, cfg, log, progress, on_frame, mappers, prefetch, stage_totals)
-        except KeyboardInterrupt as exc:
-            state["interrupted"], failure = True, exc
-        except Exception as exc:  # noqa: BLE001 - outputs so far are written, then it is re-raised
-            state["error"], failure = f"{type(exc).__name__}: {exc}", exc
+    failure = _track_all(job, n, progress, prefetch, observer)
     t_track = time.perf_counter() - t0
-    run = vo.finish()
-    run.timings.update(stage_totals)
-    mapper = mappers[0] if mappers and failure is None else None
-    summary = _write_outputs(seq, cfg, out, run, mapper, t0, t_track, state, evaluate)
-    if on_finish is not None:
-        on_finish(run, summary.files)
+    run = job.vo.finish()
+    run.timings.update(job.stage_totals)
+    summary = _write_outputs(job, run, t0, t_track, evaluate)
+    if observer is not None:
+        observer.on_finish(summary)
     if isinstance(failure, OmnivoError):
-        raise type(failure)(f"{failure} (stopped after {len(run.indices)} frames; partial outputs in {out})") \
+        raise type(failure)(f"{failure} (stopped after {len(run.indices)} frames; partial outputs in {job.out})") \
             from failure
     if failure is not None:
         raise failure
     return summary
 
 
-READ_AHEAD = 2
-"""Frames read ahead by the reader thread while the stereo thread and the tracker work."""
+def _track_all(job: _Job, n: int, progress: bool, prefetch: bool, observer: RunObserver | None) -> BaseException | None:
+    """Track frames 0 … n−1 into ``frames.jsonl`` → the exception that stopped it (None: all done).
 
-
-def _read(frame) -> tuple:
-    """Read (and check) a frame's two images → (frame, read_s)."""
-    t = time.perf_counter()
-    frame.top, frame.bottom
-    return frame, time.perf_counter() - t
-
-
-def _stereo(vo: Odometry, frame, read_s: float) -> tuple:
-    """Compute a read frame's stereo → (frame, stereo, read_s, stereo_s)."""
-    t = time.perf_counter()
-    stereo = vo.stereo_of(frame)
-    return frame, stereo, read_s, time.perf_counter() - t
-
-
-def _stereo_of_read(vo: Odometry, read_future) -> tuple:
-    return _stereo(vo, *read_future.result())
-
-
-def _track_all(seq, n: int, vo: Odometry, cfg: OdometryConfig, log, progress: bool, on_frame, mappers: list,
-               prefetch: bool, stage_totals: dict):
-    """Track frames 0 … n−1; the map (created at the first keyframe) is appended to ``mappers``.
-
-    With ``prefetch`` a reader thread reads ``READ_AHEAD`` frames ahead and a stereo thread computes
-    the next frame's stereo while the current one is tracked (three stages in a pipeline; image
-    decoding and OpenCV release the GIL, so both cores work); a backend with ``overlaps_tracking``
-    False (it keeps every core busy itself) computes its stereo in this thread, between the reads.
+    The stereo of the frames comes from :func:`~omnivo.vo.stream.read_ahead`; a backend with
+    ``overlaps_tracking`` False (it keeps every core busy itself) computes it in this thread.
     """
-    from concurrent.futures import ThreadPoolExecutor
-
     from tqdm import tqdm
 
-    from omnivo.mapping.tsdf import TsdfMap
-
-    overlap = prefetch and getattr(vo.stereo, "overlaps_tracking", True)
-    with ThreadPoolExecutor(max_workers=1) as readers, ThreadPoolExecutor(max_workers=1) as pool:
-        reads = {j: readers.submit(_read, seq[j]) for j in range(min(READ_AHEAD, n))} if prefetch else {}
-        ahead = pool.submit(_stereo_of_read, vo, reads.pop(0)) if overlap and n else None
-        for i in tqdm(range(n), desc="omnivo run", unit="frame", disable=not progress, dynamic_ncols=True):
-            if prefetch and i + READ_AHEAD < n:
-                reads[i + READ_AHEAD] = readers.submit(_read, seq[i + READ_AHEAD])
-            if overlap:
-                frame, stereo, read_s, stereo_s = ahead.result()
-                ahead = pool.submit(_stereo_of_read, vo, reads.pop(i + 1)) if i + 1 < n else None
-            elif prefetch:  # read ahead, stereo here (a backend that uses every core itself)
-                frame, stereo, read_s, stereo_s = _stereo(vo, *reads.pop(i).result())
-            else:
-                frame, stereo, read_s, stereo_s = _stereo(vo, *_read(seq[i]))
-            result = vo.track(frame, stereo)
-            result.timings.update(read=read_s, stereo=stereo_s)
-            for stage in ("read", "stereo"):
-                stage_totals[stage] = stage_totals.get(stage, 0.0) + result.timings[stage]
-            log.write(_frame_line(result) + "\n")
-            if cfg.map.enabled and result.is_keyframe:
-                if not mappers:
-                    h, w = result.bottom.shape[:2]
-                    mappers.append(TsdfMap(cfg.map, h, w, seq.calib.baseline, seq.calib.fov_deg))
-                mappers[0].add(result.index, result.bottom, result.stereo)
-            if on_frame is not None:
-                on_frame(result)
+    overlap = prefetch and getattr(job.vo.stereo, "overlaps_tracking", True)
+    frames = read_ahead(job.seq, n, job.vo.stereo_of, prefetch=prefetch, overlap=overlap)
+    with open(job.out / FRAMES_FILE, "w", buffering=1) as log, closing(frames):
+        try:
+            for item in tqdm(frames, total=n, desc="omnivo run", unit="frame", disable=not progress,
+                             dynamic_ncols=True):
+                _track_one(job, item, log, observer)
+        except KeyboardInterrupt as exc:
+            job.interrupted = True
+            return exc
+        except Exception as exc:  # noqa: BLE001 - outputs so far are written, then it is re-raised
+            job.error = f"{type(exc).__name__}: {exc}"
+            return exc
+    return None
 
 
-def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_track: float, state,
-                   evaluate: bool) -> RunSummary:
+def _track_one(job: _Job, item: StreamedFrame, log, observer: RunObserver | None) -> None:
+    """Track one streamed frame: its line in ``frames.jsonl``, its depth in the map, the observer."""
+    result = job.vo.track(item.frame, item.stereo)
+    result.timings.update(read=item.read_s, stereo=item.stereo_s)
+    for stage in ("read", "stereo"):
+        job.stage_totals[stage] = job.stage_totals.get(stage, 0.0) + result.timings[stage]
+    log.write(_frame_line(result) + "\n")
+    if job.cfg.map.enabled and result.is_keyframe:
+        if job.mapper is None:
+            h, w = result.bottom.shape[:2]
+            job.mapper = TsdfMap(job.cfg.map, h, w, job.seq.calib.baseline, job.seq.calib.fov_deg)
+        job.mapper.add(result.index, result.bottom, result.stereo)
+    if observer is not None:
+        observer.on_frame(result)
+
+
+def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluate: bool) -> RunSummary:
     from omnivo.io.trajectory import write_kitti, write_tum
 
+    seq, cfg, out = job.seq, job.cfg, job.out
+    mapper = None if job.failed else job.mapper
     files = {"frames": str(out / FRAMES_FILE)}
     if len(run.indices):
         write_tum(out / TRAJECTORY_TUM, run.timestamps, run.poses)
@@ -245,13 +261,13 @@ def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_tra
         files.update(map_mesh=str(out / MAP_MESH), map_points=str(out / MAP_POINTS))
     wall = time.perf_counter() - t0
     t_eval = time.perf_counter()
-    metrics = _trajectory_metrics(seq, run) if evaluate else None
+    evaluation, metrics = _trajectory_metrics(seq, run) if evaluate else (None, None)
     map_metrics = _map_metrics(seq, run, cloud, cfg) if evaluate and cloud is not None else None
     frames = len(run.indices)
     summary = RunSummary(
         out_dir=out, frames=frames, lost=run.num_lost, keyframes=len(run.keyframes),
         tracking_fps=frames / t_track if t_track > 0 else 0.0, end_to_end_fps=frames / wall if wall > 0 else 0.0,
-        metrics=metrics, map_metrics=map_metrics, files=files, run=run)
+        metrics=metrics, map_metrics=map_metrics, files=files, run=run, evaluation=evaluation)
     doc = {
         "sequence": str(seq.root), "config": cfg.to_dict(), "versions": _versions(),
         "frames": frames, "frames_in_sequence": len(seq), "lost": run.num_lost, "lost_frames":
@@ -260,7 +276,7 @@ def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_tra
         "tracking_s": round(t_track, 3), "wall_s": round(wall, 3), "tracking_fps": round(summary.tracking_fps, 3),
         "end_to_end_fps": round(summary.end_to_end_fps, 3), "evaluation_s": round(time.perf_counter() - t_eval, 3),
         "metrics": summary.metrics, "map": map_info, "map_metrics": map_metrics,
-        "interrupted": state["interrupted"], "error": state["error"],
+        "interrupted": job.interrupted, "error": job.error,
     }
     (out / RUN_JSON).write_text(json.dumps(doc, indent=2))
     files["run_json"] = str(out / RUN_JSON)

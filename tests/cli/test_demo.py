@@ -74,8 +74,8 @@ class TestDemoRun:
         report = out / demo.REPORT_DIR
         metrics = json.loads((report / "metrics.json").read_text())
         run_metrics = json.loads((out / "run.json").read_text())["metrics"]
-        for key in ("rte_m", "rre_deg", "ate_m"):
-            assert metrics[key]["rmse"] == pytest.approx(run_metrics[key]["rmse"], rel=1e-9, abs=1e-12)
+        for key in ("rte_m", "rre_deg", "ate_m"):  # the run's own metrics, not a second evaluation
+            assert metrics[key] == run_metrics[key] and metrics[key]["rmse"] > 0
         assert metrics["matched_poses"] == FRAMES
         assert (report / "report.md").is_file()
         assert {p.name for p in report.glob("*.png")} >= {"trajectory_top.png", "relative_errors.png"}

@@ -110,7 +110,8 @@ class TestPrefetch:
     def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
                                                                    monkeypatch):
         from omnivo.vo.gt_depth import GroundTruthDepth
-        from omnivo.vo.run import READ_AHEAD, run_sequence
+        from omnivo.vo.run import run_sequence
+        from omnivo.vo.stream import READ_AHEAD
 
         assert READ_AHEAD >= 2
         monkeypatch.setattr(GroundTruthDepth, "overlaps_tracking", overlap)
@@ -122,3 +123,32 @@ class TestPrefetch:
         assert a.metrics is None and len(a.poses) == frames
         assert [r["index"] for r in map(json.loads, (tmp_path / "a" / "frames.jsonl").read_text().splitlines())] \
             == list(range(frames))
+
+
+class TestObserver:
+    def test_start_every_frame_finish_and_the_callers_config_untouched(self, seq, tmp_path):
+        from omnivo.vo.config import load_config
+        from omnivo.vo.run import run_sequence
+
+        calls = []
+
+        class Recorder:
+            def on_start(self, sequence):
+                calls.append(("start", len(sequence), sequence.gt_poses.shape))
+
+            def on_frame(self, result):
+                calls.append(("frame", result.index, str(result.status)))
+
+            def on_finish(self, summary):
+                calls.append(("finish", summary.frames, sorted(summary.files)))
+
+        cfg = load_config()
+        summary = run_sequence(seq, tmp_path / "o", stereo="gt", config=cfg, build_map=False, progress=False,
+                               max_frames=3, evaluate=False, observer=Recorder())
+        assert calls == [("start", FRAMES, (FRAMES, 4, 4)), ("frame", 0, "init"), ("frame", 1, "tracked"),
+                         ("frame", 2, "tracked"),
+                         ("finish", 3, ["frames", "run_json", "trajectory_kitti", "trajectory_tum"])]
+        assert (cfg.stereo, cfg.map.enabled) == ("sgbm", True)  # the overrides went into a copy
+        run = json.loads((tmp_path / "o" / "run.json").read_text())
+        assert (run["config"]["stereo"], run["config"]["map"]["enabled"]) == ("gt", False)
+        assert summary.evaluation is None

@@ -1,0 +1,78 @@
+"""The read-ahead that feeds the tracking loop: a generator of read frames with their stereo.
+
+``for item in read_ahead(seq, n, vo.stereo_of): vo.track(item.frame, item.stereo)`` (DPVO's
+``stream.py`` feeding its main loop is the model).  With ``prefetch`` a reader thread reads
+:data:`READ_AHEAD` frames ahead and, with ``overlap``, a stereo thread computes the next frame's
+stereo while the consumer tracks the current one (three stages in a pipeline; image decoding and
+OpenCV release the GIL, so both cores work).  Without ``overlap`` (a backend that keeps every core
+busy itself) the stereo is computed in the consumer's thread, between the reads.  Close the
+generator (``contextlib.closing``) so that its threads finish when the consumer stops early.
+"""
+
+from __future__ import annotations
+
+import time
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any, Callable, Iterator
+
+from omnivo.stereo import StereoResult
+
+READ_AHEAD = 2
+"""Frames read ahead by the reader thread while the stereo thread and the tracker work."""
+
+
+@dataclass
+class StreamedFrame:
+    """One frame of the stream: its images read and its stereo computed."""
+
+    frame: Any
+    """The sequence's frame (``top`` and ``bottom`` already read)."""
+    stereo: StereoResult
+    read_s: float
+    """Seconds spent reading (and checking) the two images."""
+    stereo_s: float
+    """Seconds spent computing the stereo."""
+
+
+def _read(frame) -> tuple:
+    """Read (and check) a frame's two images → (frame, read_s)."""
+    t = time.perf_counter()
+    frame.top, frame.bottom
+    return frame, time.perf_counter() - t
+
+
+def _stereo(stereo_of: Callable, frame, read_s: float) -> StreamedFrame:
+    """Compute a read frame's stereo."""
+    t = time.perf_counter()
+    stereo = stereo_of(frame)
+    return StreamedFrame(frame, stereo, read_s, time.perf_counter() - t)
+
+
+def _stereo_of_read(stereo_of: Callable, read_future: Future) -> StreamedFrame:
+    return _stereo(stereo_of, *read_future.result())
+
+
+def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult], *, prefetch: bool = True,
+               overlap: bool = True) -> Iterator[StreamedFrame]:
+    """Frames 0 … n−1 of ``seq`` in order, read and with ``stereo_of(frame)`` computed.
+
+    prefetch: read ahead in a worker thread (else everything happens in the consumer's thread);
+    overlap: with prefetch, also compute the next frame's stereo in a worker thread.
+    """
+    if not prefetch:
+        for i in range(n):
+            yield _stereo(stereo_of, *_read(seq[i]))
+        return
+    with ThreadPoolExecutor(max_workers=1) as readers, ThreadPoolExecutor(max_workers=1) as pool:
+        reads = {j: readers.submit(_read, seq[j]) for j in range(min(READ_AHEAD, n))}
+        ahead = pool.submit(_stereo_of_read, stereo_of, reads.pop(0)) if overlap and n else None
+        for i in range(n):
+            if i + READ_AHEAD < n:
+                reads[i + READ_AHEAD] = readers.submit(_read, seq[i + READ_AHEAD])
+            if overlap:
+                item = ahead.result()
+                ahead = pool.submit(_stereo_of_read, stereo_of, reads.pop(i + 1)) if i + 1 < n else None
+            else:
+                item = _stereo(stereo_of, *reads.pop(i).result())
+            yield item
