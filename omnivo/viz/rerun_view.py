@@ -99,7 +99,7 @@ OUTLIER_RGB = (255, 40, 40)
 FLOW_RGB = (255, 255, 0)
 STAT_RGB = {"matches": (40, 120, 255), "inliers": INLIER_RGB}
 LOST_STATUS = "lost"
-"""Status of a frame the tracker could not align (``omnivo.vo.odometry.STATUS_LOST``): logged as a warning."""
+"""Status of a frame the tracker could not align (``omnivo.vo.odometry.FrameStatus.LOST``): logged as a warning."""
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,11 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
+from enum import StrEnum
 
 import numpy as np
 
-from omnivo.geometry.poses import invert, rotation_angle
+from omnivo.geometry.poses import invert
 from omnivo.stereo import StereoResult
 from .alignment import AlignmentResult, align
 from .config import OdometryConfig
@@ -26,16 +27,19 @@ from .gt_depth import stereo_for_frame
 from .keyframes import KeyframeSelector, TrackedView
 from .lifting import lift
 from .matching import CubemapMatcher, Matches
+from .motion_model import MotionModel
 from .photometric import PhotometricResult, PixelTables, prepare_frame, refine
 from .pose_graph import PoseGraph
 
-CV_GATE_FACTOR = 3.0
-"""The constant-velocity prediction gets a gate this many times wider than a prediction from an
-alignment (acceleration between frames)."""
 
-STATUS_INIT = "init"
-STATUS_TRACKED = "tracked"
-STATUS_LOST = "lost"
+class FrameStatus(StrEnum):
+    """What became of a frame (pyslam's ``VoState``); the values are the strings of frames.jsonl."""
+
+    INIT = "init"
+    """The first frame (the world frame)."""
+    TRACKED = "tracked"
+    LOST = "lost"
+    """Not aligned: the constant-velocity pose."""
 
 
 @dataclass
@@ -70,7 +74,7 @@ class FrameResult:
     index: int
     name: str
     timestamp: float
-    status: str
+    status: FrameStatus
     """``init`` (first frame), ``tracked`` or ``lost`` (constant-velocity fallback)."""
     is_keyframe: bool
     keyframe_index: int
@@ -99,7 +103,7 @@ class FrameResult:
 
     def to_json(self) -> dict:
         """The line written to ``frames.jsonl`` (plain JSON types)."""
-        return {"index": self.index, "name": self.name, "timestamp": self.timestamp, "status": self.status,
+        return {"index": self.index, "name": self.name, "timestamp": self.timestamp, "status": str(self.status),
                 "keyframe": self.is_keyframe, "keyframe_index": self.keyframe_index, "reason": self.reason,
                 **self.counts, "timings_ms": {k: round(1e3 * v, 3) for k, v in self.timings.items()}}
 
@@ -112,7 +116,7 @@ class RunResult:
     timestamps: np.ndarray
     poses: np.ndarray
     """(N, 4, 4) optimised T_world_cam of every tracked frame."""
-    statuses: list[str]
+    statuses: list[FrameStatus]
     keyframes: list[int]
     num_edges: int
     timings: dict
@@ -120,7 +124,7 @@ class RunResult:
 
     @property
     def num_lost(self) -> int:
-        return sum(s == STATUS_LOST for s in self.statuses)
+        return sum(s == FrameStatus.LOST for s in self.statuses)
 
 
 class _Timer:
@@ -159,13 +163,10 @@ class Odometry:
         self._rng = np.random.default_rng(config.alignment.seed)
         self._indices: list[int] = []
         self._timestamps: list[float] = []
-        self._statuses: list[str] = []
+        self._statuses: list[FrameStatus] = []
         self._prev: TrackedView | None = None   # last frame with usable keypoints
         self._prev_index: int | None = None     # last frame (any)
-        self._T_world_prev = np.eye(4)
-        self._velocity = np.eye(4)               # T_prev_cur of the last tracked step
-        self._since_tracked = 1                  # frames since the last tracked one (gate scale)
-        self._velocity_known = False
+        self.motion = MotionModel(config.tracking, config.keyframes)
         self._totals: dict[str, float] = {}
 
     # -- per-frame stages ---------------------------------------------------------------------------
@@ -265,8 +266,8 @@ class Odometry:
         self.graph.add_pose(frame.index, np.eye(4), prior=True)
         self.graph.update()
         self.keyframes.add(cur)
-        self._prev, self._prev_index, self._T_world_prev = cur, frame.index, np.eye(4)
-        return self._result(frame, STATUS_INIT, True, cur, cur, top, bottom, None, np.eye(4), "first frame")
+        self._prev, self._prev_index = cur, frame.index
+        return self._result(frame, FrameStatus.INIT, True, cur, cur, top, bottom, None, np.eye(4), "first frame")
 
     def _gated_align(self, ref: TrackedView, cur: TrackedView, T_world_cur_pred: np.ndarray, gate_scale: float,
                      timer: _Timer) -> Edge:
@@ -276,17 +277,14 @@ class Odometry:
         T_ref_pred = invert(self._pose_of(ref.index)) @ T_world_cur_pred
         e = self._align(ref, cur, T_ref_pred, timer)
         if e.alignment.success:
-            D = invert(T_ref_pred) @ e.alignment.T_dst_src
-            dt, dr = float(np.linalg.norm(D[:3, 3])), float(np.degrees(rotation_angle(D[:3, :3])))
-            gate = self.cfg.tracking
-            if dt > gate.gate_translation_m * gate_scale or dr > gate.gate_rotation_deg * gate_scale:
-                e.alignment.success = False
-                e.alignment.reason = f"{dt:.2f} m / {dr:.1f} deg away from the predicted motion"
+            rejection = self.motion.gate_rejection(T_ref_pred, e.alignment.T_dst_src, gate_scale)
+            if rejection:
+                e.alignment.success, e.alignment.reason = False, rejection
         return e
 
     def _track(self, frame, cur: TrackedView, top, bottom, timer: _Timer) -> FrameResult:
         kf = self.keyframes.current
-        T_cv = self._T_world_prev @ self._velocity   # constant-velocity prediction
+        T_cv = self.motion.predict()
         kf_edge, edges, reason = None, [], ""
         if not self._textured(cur):
             reason = (f"texture-less or no depth: {cur.view.num_keypoints} keypoints, "
@@ -297,7 +295,7 @@ class Odometry:
                 reason = f"alignment failed: {kf_edge.alignment.reason}"
         with timer("graph"):
             if edges:
-                status = STATUS_TRACKED
+                status = FrameStatus.TRACKED
                 T_init = self._pose_of(edges[0].ref_index) @ edges[0].alignment.T_dst_src
                 self.graph.add_pose(frame.index, T_init)
                 for e in edges:
@@ -307,35 +305,23 @@ class Odometry:
                 else:
                     kf_reason = "keyframe lost"
             else:
-                status = STATUS_LOST
+                status = FrameStatus.LOST
                 self.graph.add_pose(frame.index, T_cv)
-                self.graph.add_edge(self._prev_index, frame.index, self._velocity,
+                self.graph.add_edge(self._prev_index, frame.index, self.motion.velocity,
                                     self.graph.fallback_covariance(), robust=False)
                 kf_reason = "resume after loss" if self._textured(cur) else ""
             if kf_reason:
-                if status == STATUS_TRACKED:
+                if status == FrameStatus.TRACKED:
                     self._extra_edges(cur, T_init, timer)
                 self.keyframes.add(cur)
                 reason = reason or f"new keyframe: {kf_reason}"
             self.graph.update()
             T_world_cur = self._pose_of(frame.index)
-        if status == STATUS_TRACKED:
-            self._set_velocity(invert(self._T_world_prev) @ T_world_cur)
-        else:
-            self._since_tracked += 1
+        self.motion.update(T_world_cur, tracked=status == FrameStatus.TRACKED)
         if self._textured(cur):
             self._prev = cur
-        self._prev_index, self._T_world_prev = frame.index, T_world_cur
+        self._prev_index = frame.index
         return self._result(frame, status, bool(kf_reason), cur, kf, top, bottom, kf_edge, T_world_cur, reason)
-
-    def _set_velocity(self, T_prev_cur: np.ndarray) -> None:
-        """Keep the last step for the constant-velocity prediction, unless it is implausible (more
-        than a keyframe's motion in one frame): then the motion is taken as unknown."""
-        kc = self.cfg.keyframes
-        plausible = (np.linalg.norm(T_prev_cur[:3, 3]) <= kc.max_translation_m
-                     and np.degrees(rotation_angle(T_prev_cur[:3, :3])) <= kc.max_rotation_deg)
-        self._velocity = T_prev_cur if plausible else np.eye(4)
-        self._since_tracked, self._velocity_known = 1, bool(plausible)
 
     def _align_to_references(self, kf: TrackedView, cur: TrackedView, T_cv: np.ndarray, timer: _Timer):
         """Edges of ``cur`` (keyframe edge first) and the keyframe edge (successful or not).
@@ -344,8 +330,7 @@ class Odometry:
         prediction); its result predicts the motion for the keyframe alignment (the tight gate).
         """
         edges = []
-        # the constant-velocity prediction: unknown before the first tracked step, staler after losses
-        gate = CV_GATE_FACTOR * self._since_tracked if self._velocity_known else np.inf
+        gate = self.motion.gate_scale()  # unknown before the first tracked step, staler after losses
         T_pred = T_cv
         prev = self._prev
         if self.cfg.keyframes.consecutive_edge and prev is not None and prev.index != kf.index:

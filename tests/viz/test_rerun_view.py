@@ -313,7 +313,7 @@ class TestFrameResultAdapter:
                               valid=np.ones((H, W), bool))
         T_world_kf = make_pose(np.eye(3), np.array([1.0, 0.0, 0.0]))
         return odometry.FrameResult(
-            index=3, name="000003", timestamp=0.3, status=odometry.STATUS_LOST, is_keyframe=False, keyframe_index=1,
+            index=3, name="000003", timestamp=0.3, status=odometry.FrameStatus.LOST, is_keyframe=False, keyframe_index=1,
             T_world_cam=np.eye(4), T_world_cam_gt=T_world_kf, top=np.zeros((H, W, 3), np.uint8), bottom=np.zeros((H, W, 3), np.uint8),
             stereo=stereo, faces=np.zeros((6, FACE, FACE), np.uint8), keyframe_faces=np.zeros((6, FACE, FACE), np.uint8),
             matches=matches, match_inliers=np.arange(m) < 6, keyframe_T_world_cam=T_world_kf,

@@ -7,7 +7,7 @@ from omnivo.geometry.poses import invert, relative, rotation_angle
 from omnivo.io.calib import Calib
 from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
 from omnivo.vo.gt_depth import GroundTruthDepth
-from omnivo.vo.odometry import STATUS_INIT, STATUS_LOST, STATUS_TRACKED, Odometry
+from omnivo.vo.odometry import FrameStatus, Odometry
 
 from vo_scene import BoxRoom, render_frames, smooth_trajectory
 
@@ -56,7 +56,7 @@ class TestOdometryWithGroundTruthDepth:
     def test_relative_errors_are_small(self, sequence, tracked):
         gt, _ = sequence
         results, run = tracked
-        assert [r.status for r in results] == [STATUS_INIT] + [STATUS_TRACKED] * (N - 1)
+        assert [r.status for r in results] == [FrameStatus.INIT] + [FrameStatus.TRACKED] * (N - 1)
         rte, rre = rpe(run.poses, gt)
         assert rte < 0.0015 and rre < 0.06, (rte, rre)
         assert position_error(run.poses, gt) < 0.01
@@ -84,7 +84,7 @@ class TestOdometryWithGroundTruthDepth:
         assert r.keyframe_points.shape[1] == 3 and len(r.keyframe_points) > 50
         assert set(r.timings) >= {"stereo", "keypoints", "flow", "align", "graph", "track"}
         line = r.to_json()
-        assert line["status"] == STATUS_TRACKED and "timings_ms" in line and "dropped_border" in line
+        assert line["status"] == "tracked" and "timings_ms" in line and "dropped_border" in line
 
 
 class TestPhotometricRefinement:
@@ -105,7 +105,7 @@ class TestTrackingFailure:
         gt = smooth_trajectory(24, speed=0.04, seed=1)
         frames = render_frames(room, gt, H, W, black=BLACK)
         results, run = track(frames)
-        lost = [r.index for r in results if r.status == STATUS_LOST]
+        lost = [r.index for r in results if r.status == FrameStatus.LOST]
         assert lost == list(BLACK)
         assert all("texture-less" in results[i].reason for i in BLACK)
         assert run.num_lost == len(BLACK) and len(run.poses) == len(frames)
@@ -122,8 +122,8 @@ class TestPredictionGate:
         cfg.tracking.gate_translation_m = 1e-5  # any real alignment differs more from its prediction
         results, run = track(frames[:6], cfg)
         # frame 1 has no prediction (no velocity yet) and is tracked; from frame 2 on all are rejected
-        assert results[1].status == STATUS_TRACKED
-        assert all(r.status == STATUS_LOST and "predicted motion" in r.reason for r in results[2:])
+        assert results[1].status == FrameStatus.TRACKED
+        assert all(r.status == FrameStatus.LOST and "predicted motion" in r.reason for r in results[2:])
         wide = OdometryConfig()
         wide.tracking.gate_translation_m = 0.1
-        assert all(r.status != STATUS_LOST for r in track(frames[:6], wide)[0])
+        assert all(r.status != FrameStatus.LOST for r in track(frames[:6], wide)[0])
