@@ -19,6 +19,7 @@ from typing import Any
 
 import omnivo
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
+from omnivo.cli.run import parse_max_frames
 from omnivo.errors import SequenceError
 
 DEFAULT_OUT = Path("omnivo_demo_out")
@@ -139,7 +140,7 @@ def register(subparsers) -> None:
     )
     p.add_argument("--out", default=str(DEFAULT_OUT), help=f"output folder (default {DEFAULT_OUT}/)")
     add_rerun_argument(p)
-    p.add_argument("--max-frames", type=int, default=None, metavar="N", help="only the first N frames")
+    p.add_argument("--max-frames", type=parse_max_frames, default=None, metavar="N", help="only the first N frames")
     p.add_argument("--sequence", default=None, metavar="SEQ", help="another sequence folder instead of the sample")
     p.set_defaults(func=run)
 

@@ -3,8 +3,20 @@
 from __future__ import annotations
 
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
+from omnivo.errors import InputError
 
 DEFAULT_STEREO = "sgbm"
+
+
+def parse_max_frames(text: str) -> int:
+    """argparse ``type`` of ``--max-frames``: a whole number ≥ 1 (InputError naming the option, one line)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(f"--max-frames {text!r}: expected a whole number of frames") from None
+    if value < 1:
+        raise InputError(f"--max-frames {text!r}: must be at least 1")
+    return value
 
 
 def register(subparsers) -> None:
@@ -19,7 +31,7 @@ def register(subparsers) -> None:
     p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
                                     "'gt' uses the sequence's ground-truth depth")
     p.add_argument("--config", help="YAML config file (keys of omnivo.vo.config.OdometryConfig)")
-    p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.add_argument("--max-frames", type=parse_max_frames, metavar="N", help="track only the first N frames")
     p.add_argument("--no-map", action="store_true", help="do not build the TSDF map")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     add_rerun_argument(p)

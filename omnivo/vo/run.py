@@ -30,7 +30,7 @@ import numpy as np
 
 import omnivo.stereo
 from omnivo import __version__
-from omnivo.errors import OmnivoError, SequenceError
+from omnivo.errors import InputError, OmnivoError, SequenceError
 from omnivo.eval.trajectory import TrajectoryMetrics
 from omnivo.io.sequence import Sequence, open_sequence
 from omnivo.mapping.tsdf import TsdfMap
@@ -122,6 +122,16 @@ def _check_inputs(seq, cfg: OdometryConfig) -> None:
         raise SequenceError(f"{seq.root}: --stereo gt needs ground-truth depth (a depth/ folder); this sequence has none")
 
 
+def _make_out_dir(out: Path) -> None:
+    """Create the output folder (InputError, one line, when it is a file or cannot be created)."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out}: an existing file, not a folder")
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:  # a parent is a file, no permission, …
+        raise InputError(f"--out {out}: cannot create the folder ({exc.strerror})") from None
+
+
 class RunObserver(Protocol):
     """What :func:`run_sequence` tells a watcher (a live viewer) about the run.
 
@@ -185,7 +195,7 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
     seq = open_sequence(sequence)
     _check_inputs(seq, cfg)
     job = _Job(seq, cfg, Path(out_dir), Odometry(cfg, omnivo.stereo.load(cfg.stereo, **cfg.stereo_options), seq.calib))
-    job.out.mkdir(parents=True, exist_ok=True)
+    _make_out_dir(job.out)
     n = len(seq) if max_frames is None else min(len(seq), max(int(max_frames), 0))
     if observer is not None:
         observer.on_start(seq)

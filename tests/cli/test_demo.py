@@ -39,6 +39,19 @@ def test_bad_rerun_mode_fails_before_running(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_max_frames_below_one_is_one_line(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "out"), "--max-frames", "-3"]) == 2
+    assert capsys.readouterr().err.splitlines() == ["omnivo: error: --max-frames '-3': must be at least 1"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_is_an_existing_file(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.write_text("")
+    assert main(["demo", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"omnivo: error: --out {out}: an existing file, not a folder"]
+
+
 @pytest.fixture(scope="module")
 def tiny_sequence(tmp_path_factory):
     """A 3-frame rendered indoor sequence at the default 512 × 256 (the synthetic world, ~3 s)."""

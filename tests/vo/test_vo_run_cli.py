@@ -66,6 +66,22 @@ class TestRun:
         assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
+    def test_out_is_an_existing_file(self, seq, tmp_path, capsys):
+        out = tmp_path / "taken"
+        out.write_text("not a folder")
+        assert main(["run", str(seq), "--out", str(out), "--stereo", "gt", "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"omnivo: error: --out {out}: an existing file, not a folder"]
+        assert out.read_text() == "not a folder"
+
+    @pytest.mark.parametrize("value, problem", [("-3", "must be at least 1"), ("0", "must be at least 1"),
+                                                ("2.5", "expected a whole number of frames")])
+    def test_max_frames_below_one_or_not_a_number(self, seq, tmp_path, capsys, value, problem):
+        assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--max-frames", value, "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"omnivo: error: --max-frames {value!r}: {problem}"]
+        assert not (tmp_path / "o").exists()
+
     def test_unknown_stereo_backend(self, seq, tmp_path, capsys):
         assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "nope", "--quiet"]) == 2
         assert "nope" in capsys.readouterr().err
