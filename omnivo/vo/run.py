@@ -225,11 +225,12 @@ def _track_all(job: _Job, n: int, progress: bool, prefetch: bool, observer: RunO
 
     overlap = prefetch and getattr(job.vo.stereo, "overlaps_tracking", True)
     frames = read_ahead(job.seq, n, job.vo.stereo_of, prefetch=prefetch, overlap=overlap)
-    with open(job.out / FRAMES_FILE, "w", buffering=1) as log, closing(frames):
+    with open(job.out / FRAMES_FILE, "w", buffering=1) as log:
         try:
-            for item in tqdm(frames, total=n, desc="omnivo run", unit="frame", disable=not progress,
-                             dynamic_ncols=True):
-                _track_one(job, item, log, observer)
+            with closing(frames):  # its worker threads finish here, also when tracking stops early
+                for item in tqdm(frames, total=n, desc="omnivo run", unit="frame", disable=not progress,
+                                 dynamic_ncols=True):
+                    _track_one(job, item, log, observer)
         except KeyboardInterrupt as exc:
             job.interrupted = True
             return exc

@@ -168,3 +168,26 @@ class TestObserver:
         run = json.loads((tmp_path / "o" / "run.json").read_text())
         assert (run["config"]["stereo"], run["config"]["map"]["enabled"]) == ("gt", False)
         assert summary.evaluation is None
+
+    def test_ctrl_c_mid_run_still_writes_and_finishes(self, seq, tmp_path):
+        from omnivo.vo.run import run_sequence
+
+        finished = []
+
+        class CtrlC:
+            def on_start(self, sequence):
+                pass
+
+            def on_frame(self, result):
+                if result.index == 3:
+                    raise KeyboardInterrupt
+
+            def on_finish(self, summary):
+                finished.append(summary.frames)
+
+        with pytest.raises(KeyboardInterrupt):
+            run_sequence(seq, tmp_path / "o", stereo="gt", progress=False, observer=CtrlC())
+        assert finished == [4]
+        run = json.loads((tmp_path / "o" / "run.json").read_text())
+        assert run["interrupted"] is True and run["frames"] == 4 and run["map"] is None
+        assert len(read_tum(tmp_path / "o" / "trajectory.tum")[0]) == 4
