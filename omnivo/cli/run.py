@@ -3,9 +3,21 @@
 from __future__ import annotations
 
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
+from omnivo.errors import InputError
 from omnivo.eval.segments import format_lengths
 
 DEFAULT_STEREO = "sgbm"
+
+
+def parse_max_frames(text: str) -> int:
+    """argparse ``type`` of ``--max-frames``: a whole number ≥ 1 (InputError naming the option, one line)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(f"--max-frames {text!r}: expected a whole number of frames") from None
+    if value < 1:
+        raise InputError(f"--max-frames {text!r}: must be at least 1")
+    return value
 
 
 def register(subparsers) -> None:
@@ -21,7 +33,7 @@ def register(subparsers) -> None:
     p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
                                     "'gt' uses the sequence's ground-truth depth")
     p.add_argument("--config", help="YAML config file (keys of omnivo.vo.config.OdometryConfig)")
-    p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.add_argument("--max-frames", type=parse_max_frames, metavar="N", help="track only the first N frames")
     p.add_argument("--no-map", action="store_true", help="do not build the TSDF map")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     add_rerun_argument(p)
@@ -55,20 +67,11 @@ def format_summary(summary) -> str:
 def run(args) -> int:
     from omnivo.vo.run import run_sequence
 
-    viewer = None
-    if args.rerun:
-        from omnivo.io.sequence import open_sequence
-
-        viewer = attach_rerun(args.rerun, ground_truth=open_sequence(args.sequence).gt_poses)
-
-    def on_finish(run_result, files):
-        if viewer is not None:
-            viewer.log_final(run_result, mesh=files.get("map_mesh"))
-
+    viewer = attach_rerun(args.rerun)
     try:
         summary = run_sequence(args.sequence, args.out, stereo=args.stereo, config_path=args.config,
                                max_frames=args.max_frames, build_map=False if args.no_map else None,
-                               progress=not args.quiet, on_frame=viewer, on_finish=on_finish)
+                               progress=not args.quiet, observer=viewer)
     finally:
         if viewer is not None:
             viewer.close()

@@ -39,6 +39,19 @@ def test_bad_rerun_mode_fails_before_running(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_max_frames_below_one_is_one_line(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "out"), "--max-frames", "-3"]) == 2
+    assert capsys.readouterr().err.splitlines() == ["omnivo: error: --max-frames '-3': must be at least 1"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_is_an_existing_file(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.write_text("")
+    assert main(["demo", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"omnivo: error: --out {out}: an existing file, not a folder"]
+
+
 @pytest.fixture(scope="module")
 def tiny_sequence(tmp_path_factory):
     """A 3-frame rendered indoor sequence at the default 512 × 256 (the synthetic world, ~3 s)."""
@@ -74,8 +87,8 @@ class TestDemoRun:
         report = out / demo.REPORT_DIR
         metrics = json.loads((report / "metrics.json").read_text())
         run_metrics = json.loads((out / "run.json").read_text())["metrics"]
-        for key in ("rte_m", "rre_deg", "rpe_full", "ate_m"):
-            assert metrics[key]["rmse"] == pytest.approx(run_metrics[key]["rmse"], rel=1e-9, abs=1e-12)
+        for key in ("rte_m", "rre_deg", "rpe_full", "ate_m"):  # the run's own metrics, not a second evaluation
+            assert metrics[key] == run_metrics[key] and metrics[key]["rmse"] > 0
         assert metrics["matched_poses"] == FRAMES
         assert (report / "report.md").is_file()
         assert {p.name for p in report.glob("*.png")} >= {"trajectory_top.png", "relative_errors.png"}

@@ -67,6 +67,22 @@ class TestRun:
         assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
 
+    def test_out_is_an_existing_file(self, seq, tmp_path, capsys):
+        out = tmp_path / "taken"
+        out.write_text("not a folder")
+        assert main(["run", str(seq), "--out", str(out), "--stereo", "gt", "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"omnivo: error: --out {out}: an existing file, not a folder"]
+        assert out.read_text() == "not a folder"
+
+    @pytest.mark.parametrize("value, problem", [("-3", "must be at least 1"), ("0", "must be at least 1"),
+                                                ("2.5", "expected a whole number of frames")])
+    def test_max_frames_below_one_or_not_a_number(self, seq, tmp_path, capsys, value, problem):
+        assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--max-frames", value, "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"omnivo: error: --max-frames {value!r}: {problem}"]
+        assert not (tmp_path / "o").exists()
+
     def test_unknown_stereo_backend(self, seq, tmp_path, capsys):
         assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "nope", "--quiet"]) == 2
         assert "nope" in capsys.readouterr().err
@@ -111,7 +127,8 @@ class TestPrefetch:
     def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
                                                                    monkeypatch):
         from omnivo.vo.gt_depth import GroundTruthDepth
-        from omnivo.vo.run import READ_AHEAD, run_sequence
+        from omnivo.vo.run import run_sequence
+        from omnivo.vo.stream import READ_AHEAD
 
         assert READ_AHEAD >= 2
         monkeypatch.setattr(GroundTruthDepth, "overlaps_tracking", overlap)
@@ -123,3 +140,55 @@ class TestPrefetch:
         assert a.metrics is None and len(a.poses) == frames
         assert [r["index"] for r in map(json.loads, (tmp_path / "a" / "frames.jsonl").read_text().splitlines())] \
             == list(range(frames))
+
+
+class TestObserver:
+    def test_start_every_frame_finish_and_the_callers_config_untouched(self, seq, tmp_path):
+        from omnivo.vo.config import load_config
+        from omnivo.vo.run import run_sequence
+
+        calls = []
+
+        class Recorder:
+            def on_start(self, sequence):
+                calls.append(("start", len(sequence), sequence.gt_poses.shape))
+
+            def on_frame(self, result):
+                calls.append(("frame", result.index, str(result.status)))
+
+            def on_finish(self, summary):
+                calls.append(("finish", summary.frames, sorted(summary.files)))
+
+        cfg = load_config()
+        summary = run_sequence(seq, tmp_path / "o", stereo="gt", config=cfg, build_map=False, progress=False,
+                               max_frames=3, evaluate=False, observer=Recorder())
+        assert calls == [("start", FRAMES, (FRAMES, 4, 4)), ("frame", 0, "init"), ("frame", 1, "tracked"),
+                         ("frame", 2, "tracked"),
+                         ("finish", 3, ["frames", "run_json", "trajectory_kitti", "trajectory_tum"])]
+        assert (cfg.stereo, cfg.map.enabled) == ("sgbm", True)  # the overrides went into a copy
+        run = json.loads((tmp_path / "o" / "run.json").read_text())
+        assert (run["config"]["stereo"], run["config"]["map"]["enabled"]) == ("gt", False)
+        assert summary.evaluation is None
+
+    def test_ctrl_c_mid_run_still_writes_and_finishes(self, seq, tmp_path):
+        from omnivo.vo.run import run_sequence
+
+        finished = []
+
+        class CtrlC:
+            def on_start(self, sequence):
+                pass
+
+            def on_frame(self, result):
+                if result.index == 3:
+                    raise KeyboardInterrupt
+
+            def on_finish(self, summary):
+                finished.append(summary.frames)
+
+        with pytest.raises(KeyboardInterrupt):
+            run_sequence(seq, tmp_path / "o", stereo="gt", progress=False, observer=CtrlC())
+        assert finished == [4]
+        run = json.loads((tmp_path / "o" / "run.json").read_text())
+        assert run["interrupted"] is True and run["frames"] == 4 and run["map"] is None
+        assert len(read_tum(tmp_path / "o" / "trajectory.tum")[0]) == 4
