@@ -68,3 +68,13 @@ def match_rig(matcher: StereoMatcher, top: np.ndarray, bottom: np.ndarray, rig: 
         valid = rig.rectified_valid
         result = _masked(result, result.valid & valid["bottom"] & _top_valid_at_match(result.disparity, valid["top"]))
     return result if rig.rectifier is None else _unrectify(result, rig)
+
+
+def frame_stereo(matcher: StereoMatcher, frame, rig: Rig) -> StereoResult:
+    """The stereo of a sequence frame: ``matcher.from_frame(frame, rig)`` for a backend that reads
+    the frame itself (the ``gt`` oracle: ground-truth depth is already the original bottom
+    camera's), else :func:`match_rig` on its images."""
+    from_frame = getattr(matcher, "from_frame", None)
+    if from_frame is not None:
+        return from_frame(frame, rig)
+    return match_rig(matcher, frame.top, frame.bottom, rig)

@@ -1,4 +1,4 @@
-"""The streaming tracker: ``vo = Odometry(config, stereo, calib); vo.track(frame); vo.finish()``.
+"""The streaming tracker: ``vo = Odometry(config, stereo, rig); vo.track(frame); vo.finish()``.
 
 Per frame: stereo depth → cubemap view with grid keypoints → keypoints lifted to 3D → flow matches
 against the current keyframe (and the previous frame) → 3D–3D alignment with covariances → pose
@@ -19,11 +19,13 @@ from enum import StrEnum
 import numpy as np
 
 from omnivo.geometry.poses import invert
+from omnivo.geometry.rig import Rig
 from omnivo.stereo import StereoResult
+from omnivo.stereo.rig_stereo import frame_stereo
+
 from .alignment import AlignmentResult, align
 from .config import OdometryConfig
 from .flow import make_flow
-from .gt_depth import stereo_for_frame
 from .keyframes import KeyframeSelector, TrackedView
 from .lifting import lift
 from .matching import CubemapMatcher, Matches
@@ -148,13 +150,14 @@ class Odometry:
     """Streaming visual odometry of a top-bottom ERP rig.
 
     config: :class:`OdometryConfig`; stereo: a stereo backend (``omnivo.stereo.load(...)``, or the
-    ``gt`` oracle); calib: the sequence's calibration (baseline, fov_deg).
+    ``gt`` oracle); rig: the sequence's :class:`~omnivo.geometry.rig.Rig` (size, field of view,
+    baseline, extrinsics: a non-ideal rig's pairs are rectified for stereo, masks).
     """
 
-    def __init__(self, config: OdometryConfig, stereo, calib):
+    def __init__(self, config: OdometryConfig, stereo, rig: Rig):
         self.cfg = config
         self.stereo = stereo
-        self.calib = calib
+        self.rig = rig
         self.graph = PoseGraph(config.pose_graph)
         self.keyframes = KeyframeSelector(config.keyframes)
         self.flow = make_flow(config.flow)
@@ -178,9 +181,9 @@ class Odometry:
         top, bottom = frame.top, frame.bottom
         if self.matcher is None:
             h, w = bottom.shape[:2]
-            self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.calib.fov_deg, self.flow)
+            self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.rig.fov_deg, self.flow)
             if self.cfg.photometric.enabled:
-                self._photo_tables = PixelTables(h, w, self.calib.fov_deg, self.cfg.photometric.max_abs_lat_deg)
+                self._photo_tables = PixelTables(h, w, self.rig.fov_deg, self.cfg.photometric.max_abs_lat_deg)
         with timer("keypoints"):
             view = self.matcher.view(bottom)
         with timer("lift"):
@@ -188,17 +191,17 @@ class Odometry:
         photo = None
         if self.cfg.photometric.enabled:
             with timer("photometric"):
-                photo = prepare_frame(bottom, stereo, self.calib.baseline, self.cfg.photometric,
-                                      self.calib.fov_deg, self.cfg.lifting.min_disparity_sigma_px, self._photo_tables)
+                photo = prepare_frame(bottom, stereo, self.rig.baseline, self.cfg.photometric,
+                                      self.rig.fov_deg, self.cfg.lifting.min_disparity_sigma_px, self._photo_tables)
         return TrackedView(frame.index, view, stereo, lifted, photo), top, bottom
 
     def stereo_of(self, frame) -> StereoResult:
         """The stereo result of a frame with this tracker's backend (to compute it ahead, e.g. in a
         worker thread, and pass it to :meth:`track`)."""
-        return stereo_for_frame(self.stereo, frame, self.calib)
+        return frame_stereo(self.stereo, frame, self.rig)
 
     def _lift(self, rays, stereo: StereoResult):
-        return lift(rays, stereo.depth, stereo.uncertainty, self.calib.baseline, self.cfg.lifting, self.calib.fov_deg)
+        return lift(rays, stereo.depth, stereo.uncertainty, self.rig.baseline, self.cfg.lifting, self.rig.fov_deg)
 
     def _textured(self, view: TrackedView) -> bool:
         return (view.view.num_keypoints >= self.cfg.matching.min_keypoints
@@ -218,7 +221,7 @@ class Odometry:
         photo = None
         if res.success and ref.photo is not None and cur.photo is not None:
             with timer("photometric"):
-                photo = refine(ref.photo, cur.photo, res.T_dst_src, self.cfg.photometric, self.calib.fov_deg,
+                photo = refine(ref.photo, cur.photo, res.T_dst_src, self.cfg.photometric, self.rig.fov_deg,
                                res.covariance)
             if photo.success:
                 res.T_dst_src, res.covariance = photo.T_dst_src, photo.covariance

@@ -194,7 +194,7 @@ def run_sequence(sequence: str | Path, out_dir: str | Path, *, stereo: str | Non
                          build_map=build_map)
     seq = open_sequence(sequence)
     _check_inputs(seq, cfg)
-    job = _Job(seq, cfg, Path(out_dir), Odometry(cfg, omnivo.stereo.load(cfg.stereo, **cfg.stereo_options), seq.calib))
+    job = _Job(seq, cfg, Path(out_dir), Odometry(cfg, omnivo.stereo.load(cfg.stereo, **cfg.stereo_options), seq.rig))
     _make_out_dir(job.out)
     n = len(seq) if max_frames is None else min(len(seq), max(int(max_frames), 0))
     if observer is not None:

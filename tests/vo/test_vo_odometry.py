@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.poses import invert, relative, rotation_angle
-from omnivo.io.calib import Calib
+from omnivo.geometry.rig import Rig
 from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
 from omnivo.vo.gt_depth import GroundTruthDepth
 from omnivo.vo.odometry import FrameStatus, Odometry
@@ -13,7 +13,7 @@ from vo_scene import BoxRoom, render_frames, smooth_trajectory
 
 H, W, N = 128, 256, 30
 BLACK = (12, 13, 14)
-CALIB = Calib(baseline=0.2)
+RIG = Rig(H, W, 0.2)
 
 
 def rpe(est, gt, pairs=None):
@@ -31,7 +31,7 @@ def position_error(est, gt):
 
 
 def track(frames, cfg=None):
-    vo = Odometry(cfg or OdometryConfig(), GroundTruthDepth(), CALIB)
+    vo = Odometry(cfg or OdometryConfig(), GroundTruthDepth(), RIG)
     results = [vo.track(f) for f in frames]
     return results, vo.finish()
 
