@@ -19,3 +19,7 @@ class ConfigError(OmnivoError):
 
 class InputError(OmnivoError):
     """An image pair, an argument or an array passed by the user is invalid."""
+
+
+class TrajectoryError(OmnivoError):
+    """A trajectory file (TUM, KITTI, EuRoC) is missing or malformed; the message names the file and line."""

@@ -20,7 +20,7 @@ if __package__ in (None, ""):  # run as a script from a checkout: make `omnivo` 
 from omnivo.errors import OmnivoError  # noqa: E402
 from omnivo.eval import batch  # noqa: E402
 from omnivo.eval.trajectory import ALIGN_METHODS, DEFAULT_DELTA, DEFAULT_MAX_DIFF, DELTA_UNITS  # noqa: E402
-from omnivo.io.trajectory_files import AUTO, FORMATS  # noqa: E402
+from omnivo.io.trajectory import AUTO, FORMATS  # noqa: E402
 
 DEFAULT_OUT = Path("results") / "eval_rte_rre"
 MARKDOWN_FILE = "rte_rre.md"

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from omnivo.eval.trajectory import ALIGN_METHODS, DEFAULT_DELTA, DEFAULT_MAX_DIFF, DELTA_UNITS
-from omnivo.io.trajectory_files import AUTO, FORMATS
+from omnivo.io.trajectory import AUTO, FORMATS
 from omnivo.viz.plots import DEFAULT_VERTICAL, VERTICALS
 
 

@@ -20,7 +20,7 @@ from pathlib import Path
 from omnivo.errors import ConfigError, InputError, OmnivoError
 from omnivo.eval.files import evaluate_files
 from omnivo.eval.trajectory import DEFAULT_DELTA, DEFAULT_MAX_DIFF
-from omnivo.io.trajectory_files import AUTO
+from omnivo.io.trajectory import AUTO
 
 DEFAULT_EST_NAME = "trajectory.tum"
 DEFAULT_GT_NAME = "groundtruth.tum"

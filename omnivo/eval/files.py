@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from omnivo.eval.trajectory import DEFAULT_DELTA, DEFAULT_MAX_DIFF, TrajectoryMetrics, evaluate
-from omnivo.io.trajectory_files import AUTO, load_trajectory
+from omnivo.io.trajectory import AUTO, load_trajectory
 
 
 def evaluate_files(

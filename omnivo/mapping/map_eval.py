@@ -163,7 +163,7 @@ def alignment_from_trajectories(est_path: str | Path, gt_path: str | Path) -> np
     """T_gt_est (4, 4) of two TUM trajectory files, poses associated by timestamp
     (:func:`alignment_from_poses`)."""
     from omnivo.eval.trajectory import associate
-    from omnivo.io.trajectory_files import load_trajectory
+    from omnivo.io.trajectory import load_trajectory
 
     ref, est, _, _ = associate(load_trajectory(gt_path), load_trajectory(est_path))
     return alignment_from_poses(np.stack(ref.poses_se3), np.stack(est.poses_se3))

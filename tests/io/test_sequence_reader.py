@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from io_helpers import HEIGHT, WIDTH, random_image
-from omnivo.errors import SequenceError
+from omnivo.errors import SequenceError, TrajectoryError
 from omnivo.io.calib import Calib
 from omnivo.io.images import write_rgb
 from omnivo.io.sequence import DEFAULT_FPS, Frame, open_sequence
@@ -195,7 +195,8 @@ class TestSequenceErrors:
         root = make_sequence(n=3, poses=True)
         path = root / "groundtruth.tum"
         path.write_text(path.read_text() + "1 2 3\n")
-        assert_error(root, str(path), "line 4")
+        with pytest.raises(TrajectoryError, match=f"{path}: line 4: a tum line needs 8 values, got 3"):
+            open_sequence(root)
 
     def test_depth_missing_for_a_frame(self, make_sequence):
         root = make_sequence(n=3, depth=True)
