@@ -2,7 +2,9 @@
 
 Every component has its own dataclass config with documented defaults; a preset or a YAML file is
 a nested mapping of overrides.  Unknown keys and wrong types raise
-:class:`~omnivo.errors.ConfigError` naming the key path (``model.vit.dim``).
+:class:`~omnivo.errors.ConfigError` naming the key path (``model.vit.dim``).  :func:`from_dict` is
+the one checker of every config (vo, mapping, stereo backends, nets, train); numbers and booleans may
+also be numpy scalars.
 
 Supported field types: ``bool``, ``int``, ``float``, ``str``, ``Literal[...]``, ``X | None``,
 ``tuple[T, ...]`` / ``list[T]`` of those, ``dict`` / ``dict[str, Any]`` (kept as is, for sections
@@ -12,10 +14,13 @@ that another config validates) and nested dataclasses.
 from __future__ import annotations
 
 import dataclasses
+import numbers
 import types
 import typing
 from pathlib import Path
 from typing import Any, Mapping, TypeVar
+
+import numpy as np
 
 from omnivo.errors import ConfigError
 
@@ -49,11 +54,11 @@ def _coerce(value: Any, typ: Any, where: str) -> Any:
             raise ConfigError(f"{where}: expected {len(args)} values, got {len(items)}")
         return tuple(items) if origin is tuple else items
     if typ is bool:
-        if not isinstance(value, bool):
+        if not isinstance(value, (bool, np.bool_)):
             raise ConfigError(f"{where}: expected true/false, got {value!r}")
-        return value
+        return bool(value)
     if typ in (int, float):
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
             raise ConfigError(f"{where}: expected a number, got {value!r}")
         if typ is int and float(value) != int(value):
             raise ConfigError(f"{where}: expected an integer, got {value!r}")

@@ -3,8 +3,7 @@
 ``matcher = omnivo.stereo.load("sgbm", **config)``; ``matcher(top, bottom, calib) -> StereoResult``.
 """
 
-from .base import (StereoMatcher, StereoResult, RigGeometry, available, backend_class, check_pair, load,
-                   make_config, register)
+from .base import StereoMatcher, StereoResult, RigGeometry, available, backend_class, check_pair, load, register
 
 __all__ = ["StereoMatcher", "StereoResult", "RigGeometry", "available", "backend_class", "check_pair",
-           "load", "make_config", "register"]
+           "load", "register"]

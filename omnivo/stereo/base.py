@@ -15,10 +15,8 @@ per geometry and cached in the matcher, so streaming use does not rebuild them p
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 import math
-import typing
 from collections import OrderedDict
 from dataclasses import dataclass
 from functools import lru_cache
@@ -26,6 +24,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from ..config import from_dict
 from ..errors import ConfigError, InputError
 from ..geometry.erp import fov_radians, lat_range, polar_angle_rows
 
@@ -135,59 +134,16 @@ def check_pair(top, bottom, calib) -> RigGeometry:
     return RigGeometry(h, w, fov, baseline)
 
 
-def _coerce(backend: str, f: dataclasses.Field, hint, value):
-    """Check/convert one config value against its field's type hint (``X | None`` allows None)."""
-    origin = typing.get_origin(hint)
-    args = typing.get_args(hint)
-    if type(None) in args and origin is not typing.Literal:
-        if value is None:
-            return None
-        inner = [a for a in args if a is not type(None)]
-        return _coerce(backend, f, inner[0], value) if len(inner) == 1 else value
-    if hint is bool:
-        if not isinstance(value, (bool, np.bool_)):
-            raise ConfigError(f"{backend} config '{f.name}': expected true/false, got {value!r}")
-        return bool(value)
-    if hint is int:
-        if isinstance(value, bool) or not float(value).is_integer():
-            raise ConfigError(f"{backend} config '{f.name}': expected an integer, got {value!r}")
-        return int(value)
-    if hint is float:
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.number)):
-            raise ConfigError(f"{backend} config '{f.name}': expected a number, got {value!r}")
-        return float(value)
-    if origin is tuple:
-        if not isinstance(value, (list, tuple)) or not all(
-                isinstance(x, (int, float, np.number)) and not isinstance(x, bool) for x in value):
-            raise ConfigError(f"{backend} config '{f.name}': expected a list of numbers, got {value!r}")
-        return tuple(float(x) for x in value)
-    if hint is str or origin is typing.Literal:
-        allowed = typing.get_args(hint)
-        if not isinstance(value, str) or (allowed and value not in allowed):
-            raise ConfigError(f"{backend} config '{f.name}': expected one of {list(allowed)}, got {value!r}")
-        return value
-    return value
-
-
-def make_config(backend: str, config_cls: type, values: dict[str, Any]):
-    """Build the typed config dataclass ``config_cls`` from a mapping.
-
-    Unknown keys and values of the wrong type raise ConfigError naming the key; range checks of
-    the dataclass's ``__post_init__`` should raise ConfigError too.
-    """
-    fields = {f.name: f for f in dataclasses.fields(config_cls)}
-    hints = typing.get_type_hints(config_cls)
-    for key in values:
-        if key not in fields:
-            raise ConfigError(f"unknown {backend} config key '{key}' (known: {', '.join(sorted(fields))})")
-    kwargs = {k: _coerce(backend, fields[k], hints[k], v) for k, v in values.items()}
-    return config_cls(**kwargs)
-
-
 def require(backend: str, condition: bool, key: str, message: str) -> None:
-    """Range check helper for config ``__post_init__``: ConfigError naming the key if not ``condition``."""
+    """Range check helper for config ``__post_init__``: ConfigError naming the key if not ``condition``
+    (the key path as :func:`omnivo.config.from_dict` names it)."""
     if not condition:
-        raise ConfigError(f"{backend} config '{key}': {message}")
+        raise ConfigError(f"{config_where(backend)}.{key}: {message}")
+
+
+def config_where(backend: str) -> str:
+    """How config errors name the backend ``backend``'s config (the key path's root)."""
+    return f"{backend} config"
 
 
 class StereoMatcher:
@@ -270,4 +226,4 @@ def backend_class(name: str) -> type[StereoMatcher]:
 def load(name: str, **config) -> StereoMatcher:
     """Create the backend ``name`` with config keys overriding its documented defaults."""
     cls = backend_class(name)
-    return cls(make_config(name, cls.Config, config))
+    return cls(from_dict(cls.Config, config, config_where(name)))

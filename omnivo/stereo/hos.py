@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from ..nets.runtime import AUTO_DEVICE, resolve_device as nets_resolve_device
-from .base import RigGeometry, StereoMatcher, StereoResult, register, require
+from .base import RigGeometry, StereoMatcher, StereoResult, config_where, register, require
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,7 @@ class HosConfig:
 
 def resolve_device(spec: str):
     """``auto`` → the accelerator torch finds, else CPU; other strings as torch devices (ConfigError if not)."""
-    return nets_resolve_device(spec, "hos config 'device'")
+    return nets_resolve_device(spec, f"{config_where('hos')}.device")
 
 
 @register("hos")

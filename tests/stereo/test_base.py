@@ -20,23 +20,28 @@ class TestRegistry:
             stereo.load("nope")
 
     def test_unknown_config_key_is_named(self):
-        with pytest.raises(ConfigError, match="unknown sgbm config key 'blocksize'"):
+        with pytest.raises(ConfigError, match="sgbm config: unknown key 'blocksize'"):
             stereo.load("sgbm", blocksize=5)
 
     def test_wrong_type_and_range_are_named(self):
-        with pytest.raises(ConfigError, match="'block_size'"):
+        with pytest.raises(ConfigError, match="sgbm config.block_size: expected an integer, got 2.5"):
             stereo.load("sgbm", block_size=2.5)
-        with pytest.raises(ConfigError, match="'block_size'"):
+        with pytest.raises(ConfigError, match="sgbm config.block_size: must be odd"):
             stereo.load("sgbm", block_size=4)
-        with pytest.raises(ConfigError, match="'min_depth'"):
+        with pytest.raises(ConfigError, match="sgbm config.min_depth: must be > 0"):
             stereo.load("sgbm", min_depth=-1.0)
-        with pytest.raises(ConfigError, match="'mode'"):
+        with pytest.raises(ConfigError, match="sgbm config.mode: expected one of"):
             stereo.load("sgbm", mode="fast")
+        with pytest.raises(ConfigError, match="sgbm config.block_size: expected a number, got '5'"):
+            stereo.load("sgbm", block_size="5")
 
     def test_config_values_are_applied_and_coerced(self):
         m = stereo.load("sgbm", min_depth=1, block_size=7.0)
         assert m.config.min_depth == 1.0 and isinstance(m.config.min_depth, float)
         assert m.config.block_size == 7 and isinstance(m.config.block_size, int)
+        m = stereo.load("sgbm", min_depth=np.float32(0.5), block_size=np.int64(9), gain_normalise=np.bool_(False))
+        assert (m.config.min_depth, m.config.block_size, m.config.gain_normalise) == (0.5, 9, False)
+        assert type(m.config.block_size) is int and type(m.config.gain_normalise) is bool
 
     def test_register_refuses_a_second_class_under_a_taken_name(self):
         with pytest.raises(ValueError, match="already registered"):

@@ -77,7 +77,7 @@ class TestStereoCommand:
         write_rgb(tmp_path / "b.png", bottom)
         assert main(["stereo", str(tmp_path / "t.png"), str(tmp_path / "b.png"), "--baseline", "0.3",
                      "--out", str(tmp_path / "o"), "--set", "blocksize=3", "--quiet"]) == 2
-        assert "unknown sgbm config key 'blocksize'" in capsys.readouterr().err
+        assert "sgbm config: unknown key 'blocksize'" in capsys.readouterr().err
 
 
 class TestEvalStereoCommand:

@@ -42,9 +42,9 @@ class TestRegistryAndConfig:
         assert isinstance(m, HosMatcher) and m._model is None  # nothing loaded before the first pair
 
     @pytest.mark.parametrize("values, match", [
-        ({"iterations": 0}, "'iterations': must be ≥ 1"),
-        ({"iters": 3}, "unknown hos config key 'iters'"),
-        ({"checkpoint": 3}, "'checkpoint'"),
+        ({"iterations": 0}, "hos config.iterations: must be ≥ 1"),
+        ({"iters": 3}, "hos config: unknown key 'iters'"),
+        ({"checkpoint": 3}, "hos config.checkpoint: expected a string, got 3"),
     ])
     def test_config_errors(self, values, match):
         with pytest.raises(ConfigError, match=match):
@@ -52,7 +52,7 @@ class TestRegistryAndConfig:
 
     def test_bad_device_is_named(self, checkpoint):
         top, bottom = _pair()
-        with pytest.raises(ConfigError, match="'device': 'gpu9' is not a torch device"):
+        with pytest.raises(ConfigError, match="hos config.device: 'gpu9' is not a torch device"):
             stereo.load("hos", checkpoint=str(checkpoint), device="gpu9")(top, bottom, Calib(baseline=0.2))
 
 
