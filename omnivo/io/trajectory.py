@@ -160,7 +160,8 @@ def _kitti_poses(values: np.ndarray) -> np.ndarray:
 def _data_lines(path: Path) -> list[tuple[int, str]]:
     """(1-based line number, stripped text) of the non-blank, non-comment lines of ``path``."""
     if not path.is_file():
-        raise TrajectoryError(f"trajectory file {path} does not exist" if not path.exists() else f"{path} is not a file")
+        problem = f"trajectory file {path} does not exist" if not path.exists() else f"{path} is not a file"
+        raise TrajectoryError(problem)
     try:
         text = path.read_text(encoding="utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -100,7 +100,8 @@ class TestDetectFormat:
 
     def test_extension_contradicting_content(self, tmp_path):
         path = write(tmp_path, "poses.kitti", tum_text())
-        with pytest.raises(TrajectoryError, match="poses.kitti: the extension .kitti says kitti but the content looks like tum"):
+        message = "poses.kitti: the extension .kitti says kitti but the content looks like tum"
+        with pytest.raises(TrajectoryError, match=message):
             load_trajectory(path)
         assert load_trajectory(path, "tum").num_poses == 2  # an explicit format wins
 
