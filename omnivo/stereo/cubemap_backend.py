@@ -35,7 +35,7 @@ from ..geometry.erp import ray_grid, ray_to_pixel
 from ..geometry.resample import ErpSampler
 from ..geometry.spherical_stereo import ddepth_ddisparity_px, depth_to_disparity_px
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
-from .matching import (Evidence, MatchingConfig, box, create_sgbm, epipolar_gradient, fill_holes_along_columns,
+from .matching import (Evidence, StereoMatchingConfig, box, create_sgbm, epipolar_gradient, fill_holes_along_columns,
                        grey_pair, guided_filter, num_disparities, photometric_residual, postprocess,
                        refine_subpixel, rotate_ccw, rotate_cw, sgbm_disparity, uncertainty_from_evidence)
 
@@ -50,7 +50,7 @@ VALID_WEIGHT = 0.999
 
 
 @dataclass(frozen=True)
-class CubemapStereoConfig(MatchingConfig):
+class CubemapStereoConfig(StereoMatchingConfig):
     """Settings of the ``cubemap`` backend: the shared matcher settings plus the face layout."""
 
     BACKEND = "cubemap"

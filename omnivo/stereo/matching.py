@@ -6,7 +6,7 @@ top-bottom ERP pair and for the side faces of its cubemaps. OpenCV searches alon
 the match at x − d in the right image, so callers rotate both images 90° clockwise (see
 :func:`rotate_cw`), which makes the bottom image the reference "left" image.
 
-- :func:`create_sgbm`: OpenCV SGBM from a :class:`MatchingConfig`.
+- :func:`create_sgbm`: OpenCV SGBM from a :class:`StereoMatchingConfig`.
 - :func:`grey_pair`: grey conversion with gain normalisation.
 - :func:`fill_holes_along_columns`: dense output (background at occlusions, interpolation elsewhere).
 - :func:`guided_filter`: edge-aware smoothing of the disparity, guided by the reference image.
@@ -55,7 +55,7 @@ GAUSSIAN_MEDIAN_ABS = 0.6745
 
 
 @dataclass(frozen=True)
-class MatchingConfig:
+class StereoMatchingConfig:
     """Matcher settings shared by the SGBM-based backends (defaults tuned on rendered 512×256 pairs)."""
 
     BACKEND: ClassVar[str] = "matching"
@@ -130,7 +130,7 @@ def num_disparities(max_disparity: float) -> int:
     return max(step, int(math.ceil((max_disparity + 1.0) / step)) * step)
 
 
-def create_sgbm(cfg: MatchingConfig, ndisp: int) -> cv2.StereoSGBM:
+def create_sgbm(cfg: StereoMatchingConfig, ndisp: int) -> cv2.StereoSGBM:
     """OpenCV SGBM over disparities [0, ndisp) with the settings of ``cfg``."""
     bs2 = cfg.block_size * cfg.block_size
     return cv2.StereoSGBM_create(
@@ -200,7 +200,7 @@ def _zero_mean_error(bottom_zm: np.ndarray, warped_top: np.ndarray, window: int)
 
 
 def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, map_x: np.ndarray,
-                    map_y: np.ndarray, cfg: MatchingConfig) -> np.ndarray:
+                    map_y: np.ndarray, cfg: StereoMatchingConfig) -> np.ndarray:
     """Gauss-Newton steps on the windowed zero-mean SSD along the epipolar line (y) → refined disparity.
 
     bottom: (H, W) float32 grey reference; top: (H', W') float32 grey (may extend beyond the bottom
@@ -232,7 +232,7 @@ def photometric_residual(bottom: np.ndarray, top: np.ndarray, disparity: np.ndar
     return box(e * e, window)
 
 
-def grey_pair(top: np.ndarray, bottom: np.ndarray, cfg: MatchingConfig) -> tuple[np.ndarray, np.ndarray]:
+def grey_pair(top: np.ndarray, bottom: np.ndarray, cfg: StereoMatchingConfig) -> tuple[np.ndarray, np.ndarray]:
     """RGB pair → uint8 grey (top, bottom); with ``gain_normalise`` the top is scaled to the bottom's mean."""
     grey_t = cv2.cvtColor(top, cv2.COLOR_RGB2GRAY)
     grey_b = cv2.cvtColor(bottom, cv2.COLOR_RGB2GRAY)
@@ -258,7 +258,7 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float) -
     return box(a, size) * guide + box(b, size)
 
 
-def postprocess(disparity: np.ndarray, cfg: MatchingConfig) -> np.ndarray:
+def postprocess(disparity: np.ndarray, cfg: StereoMatchingConfig) -> np.ndarray:
     """Median filter of ``cfg.median_size`` (float32 in, float32 out)."""
     return cv2.medianBlur(disparity, cfg.median_size) if cfg.median_size > 1 else disparity
 
@@ -285,7 +285,7 @@ class Evidence:
 EVIDENCE_FEATURES = ("log_disparity", "log_disparity_sq", "unmatched_share", "unmatched_share_sq",
                      "disparity_spread", "log_texture", "log_residual", "log_fill_spread",
                      "log_scale_disagreement", "unmatched_share_wide")
-"""Features of the uncertainty model, in the order of ``MatchingConfig.uncertainty_weights``:
+"""Features of the uncertainty model, in the order of ``StereoMatchingConfig.uncertainty_weights``:
 log(1 + d) and its square; the share of unmatched pixels in the EVIDENCE_WINDOW neighbourhood and
 its square; the standard deviation of the disparity there; log(1 + texture); log(1 + residual);
 log(FEATURE_OFFSET_PX + fill spread); log(FEATURE_OFFSET_PX + mean scale disagreement there); the
@@ -313,7 +313,7 @@ def evidence_features(ev: Evidence) -> list[np.ndarray]:
             box(ev.unmatched.astype(np.float32), EVIDENCE_WIDE_WINDOW)]
 
 
-def uncertainty_from_features(features: list[np.ndarray], cfg: MatchingConfig) -> np.ndarray:
+def uncertainty_from_features(features: list[np.ndarray], cfg: StereoMatchingConfig) -> np.ndarray:
     """Disparity standard deviation (px) from :func:`evidence_features` → (H, W) float32.
 
     A log-linear model: σ = exp(bias + Σ wᵢ · featureᵢ) (:data:`EVIDENCE_FEATURES`), clipped to
@@ -328,7 +328,7 @@ def uncertainty_from_features(features: list[np.ndarray], cfg: MatchingConfig) -
     return np.clip(np.exp(log_sigma), cfg.uncertainty_floor, UNCERTAINTY_CAP_PX).astype(np.float32)
 
 
-def uncertainty_from_evidence(ev: Evidence, cfg: MatchingConfig) -> np.ndarray:
+def uncertainty_from_evidence(ev: Evidence, cfg: StereoMatchingConfig) -> np.ndarray:
     """:func:`uncertainty_from_features` of :func:`evidence_features` of ``ev``."""
     return uncertainty_from_features(evidence_features(ev), cfg)
 

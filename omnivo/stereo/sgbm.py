@@ -42,7 +42,7 @@ import numpy as np
 from ..geometry.erp import fov_radians, is_full_sphere, lat_range, polar_angle_rows
 from ..geometry.spherical_stereo import depth_to_disparity
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
-from .matching import (ColumnPadding, Evidence, MatchingConfig, box, create_sgbm, epipolar_gradient,
+from .matching import (ColumnPadding, Evidence, StereoMatchingConfig, box, create_sgbm, epipolar_gradient,
                        evidence_features, fill_holes_along_columns, grey_pair, guided_filter, num_disparities,
                        photometric_residual, postprocess, refine_subpixel, sgbm_disparity,
                        uncertainty_from_features)
@@ -67,7 +67,7 @@ FILTER_PAD = 16
 
 
 @dataclass(frozen=True)
-class SgbmConfig(MatchingConfig):
+class SgbmConfig(StereoMatchingConfig):
     """Settings of the ``sgbm`` backend: the shared matcher settings plus the spherical ones."""
 
     BACKEND = "sgbm"

@@ -8,7 +8,7 @@ import pytest
 from omnivo.errors import ConfigError
 from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 from omnivo.stereo.base import radial_depth
-from omnivo.stereo.matching import (EVIDENCE_FEATURES, ColumnPadding, Evidence, MatchingConfig, evidence_features,
+from omnivo.stereo.matching import (EVIDENCE_FEATURES, ColumnPadding, Evidence, StereoMatchingConfig, evidence_features,
                                     fill_holes_along_columns, guided_filter, photometric_residual, refine_subpixel,
                                     uncertainty_from_evidence)
 
@@ -89,7 +89,7 @@ class TestRefineSubpixel:
         x, y = np.meshgrid(np.arange(32, dtype=np.float32), np.arange(48, dtype=np.float32))
         bottom = cv2.remap(top, x, y + true, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT)
         start = np.full((48, 32), 2.0, np.float32)
-        cfg = MatchingConfig(refine_iterations=3, refine_min_texture=1.0)
+        cfg = StereoMatchingConfig(refine_iterations=3, refine_min_texture=1.0)
         d = refine_subpixel(bottom, top, start, x, y, cfg)
         assert np.median(np.abs(d[8:-8, 8:-8] - true)) < 0.06  # from 0.3
         assert photometric_residual(bottom, top, d, x, y, 5)[8:-8].mean() < \
@@ -98,7 +98,7 @@ class TestRefineSubpixel:
     def test_no_step_on_a_flat_image(self):
         flat = np.full((16, 16), 100.0, np.float32)
         x, y = np.meshgrid(np.arange(16, dtype=np.float32), np.arange(16, dtype=np.float32))
-        d = refine_subpixel(flat, flat, np.full((16, 16), 1.5, np.float32), x, y, MatchingConfig())
+        d = refine_subpixel(flat, flat, np.full((16, 16), 1.5, np.float32), x, y, StereoMatchingConfig())
         np.testing.assert_array_equal(d, 1.5)
 
 
@@ -113,12 +113,12 @@ class TestUncertaintyModel:
         none = self._evidence(np.zeros((32, 32), bool))
         some = self._evidence(np.arange(32 * 32).reshape(32, 32) % 2 == 0)
         assert len(evidence_features(none)) == len(EVIDENCE_FEATURES)
-        cfg = MatchingConfig()
+        cfg = StereoMatchingConfig()
         assert uncertainty_from_evidence(some, cfg).mean() > uncertainty_from_evidence(none, cfg).mean()
 
     def test_weights_length_checked(self):
         with pytest.raises(ConfigError, match="uncertainty_weights"):
-            MatchingConfig(uncertainty_weights=(1.0, 2.0))
+            StereoMatchingConfig(uncertainty_weights=(1.0, 2.0))
 
 
 class TestRadialDepth:
