@@ -55,6 +55,30 @@ def filtered_depth(depth, disparity, uncertainty, baseline: float, max_depth_m: 
 
 
 @dataclass
+class MapConfig:
+    """Open3D TSDF fusion of keyframe depth."""
+
+    enabled: bool = True
+    """Build the map (``omnivo run --no-map`` switches it off)."""
+    voxel_size: float = 0.04
+    """TSDF voxel side (m)."""
+    truncation_voxels: float = 4.0
+    """SDF truncation distance in voxels."""
+    max_depth_m: float = 8.0
+    """Depth beyond this is not fused."""
+    max_depth_sigma_m: float = 0.3
+    """Depth with a larger σ_r is not fused (uncertainty filtering of the map; lower = a more accurate,
+    less complete map: on a rendered indoor sequence with sgbm 0.3 m gave 5 cm mean accuracy and 12 %
+    of the visible surface, 1.0 m gave 16 cm and 30 %)."""
+    face_size: int = 0
+    """Side of the pinhole faces that are fused; 0 = ``2 · ERP width / π`` (twice the ERP's resolution)."""
+    max_incidence_deg: float = 75.0
+    """Surfaces seen more obliquely than this (angle between ray and normal) are not fused."""
+    min_weight: float = 0.5
+    """Only voxels with more TSDF weight than this are extracted (1 per fused observation)."""
+
+
+@dataclass
 class MapStats:
     vertices: int
     triangles: int
@@ -64,11 +88,10 @@ class MapStats:
 class TsdfMap:
     """Collects keyframes (``add``) and fuses them into a TSDF (``build``).
 
-    cfg: :class:`omnivo.vo.config.MapConfig`-like (voxel_size, truncation_voxels, max_depth_m,
-    max_depth_sigma_m, face_size); erp_height, erp_width, fov_deg: the images; baseline (m).
+    cfg: :class:`MapConfig`; erp_height, erp_width, fov_deg: the images; baseline (m).
     """
 
-    def __init__(self, cfg, erp_height: int, erp_width: int, baseline: float, fov_deg=None):
+    def __init__(self, cfg: MapConfig, erp_height: int, erp_width: int, baseline: float, fov_deg=None):
         self.cfg = cfg
         self.baseline, self.fov_deg = float(baseline), fov_deg
         cube = CubemapConfig(face_size=map_face_size(erp_width, cfg.face_size), fov_deg=MAP_FACE_FOV_DEG)

@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Literal, Mapping
 
 from omnivo.config import from_dict, load_yaml, merge
+from omnivo.mapping.tsdf import MapConfig
 
 __all__ = ["OdometryConfig", "from_dict", "load_config"]
 
@@ -233,30 +234,6 @@ class PoseGraphConfig:
 
 
 @dataclass
-class MapConfig:
-    """Open3D TSDF fusion of keyframe depth."""
-
-    enabled: bool = True
-    """Build the map (``omnivo run --no-map`` switches it off)."""
-    voxel_size: float = 0.04
-    """TSDF voxel side (m)."""
-    truncation_voxels: float = 4.0
-    """SDF truncation distance in voxels."""
-    max_depth_m: float = 8.0
-    """Depth beyond this is not fused."""
-    max_depth_sigma_m: float = 0.3
-    """Depth with a larger σ_r is not fused (uncertainty filtering of the map; lower = a more accurate,
-    less complete map: on a rendered indoor sequence with sgbm 0.3 m gave 5 cm mean accuracy and 12 %
-    of the visible surface, 1.0 m gave 16 cm and 30 %)."""
-    face_size: int = 0
-    """Side of the pinhole faces that are fused; 0 = ``2 · ERP width / π`` (twice the ERP's resolution)."""
-    max_incidence_deg: float = 75.0
-    """Surfaces seen more obliquely than this (angle between ray and normal) are not fused."""
-    min_weight: float = 0.5
-    """Only voxels with more TSDF weight than this are extracted (1 per fused observation)."""
-
-
-@dataclass
 class OdometryConfig:
     """Everything the tracker needs.  ``stereo`` is the backend name (``omnivo.stereo.load``)."""
 
@@ -272,6 +249,7 @@ class OdometryConfig:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
     pose_graph: PoseGraphConfig = field(default_factory=PoseGraphConfig)
     map: MapConfig = field(default_factory=MapConfig)
+    """The TSDF map (:class:`omnivo.mapping.tsdf.MapConfig`)."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -4,9 +4,8 @@ from pathlib import Path
 import numpy as np
 
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
-from omnivo.mapping.tsdf import TsdfMap, filtered_depth, map_face_size
+from omnivo.mapping.tsdf import MapConfig, TsdfMap, filtered_depth, map_face_size
 from omnivo.stereo import StereoResult
-from omnivo.vo.config import MapConfig
 
 sys.path.insert(0, str(Path(__file__).parents[1] / "vo"))
 from vo_scene import BoxRoom, render_frames, smooth_trajectory  # noqa: E402
