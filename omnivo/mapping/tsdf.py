@@ -68,8 +68,7 @@ class MapConfig:
     """Depth beyond this is not fused."""
     max_depth_sigma_m: float = 0.3
     """Depth with a larger σ_r is not fused (uncertainty filtering of the map; lower = a more accurate,
-    less complete map: on a rendered indoor sequence with sgbm 0.3 m gave 5 cm mean accuracy and 12 %
-    of the visible surface, 1.0 m gave 16 cm and 30 %)."""
+    less complete map)."""
     face_size: int = 0
     """Side of the pinhole faces that are fused; 0 = ``2 · ERP width / π`` (twice the ERP's resolution)."""
     max_incidence_deg: float = 75.0

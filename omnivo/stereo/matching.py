@@ -103,10 +103,10 @@ class StereoMatchingConfig:
     uncertainty_weights: tuple[float, ...] = (0.4743, -0.0907, 0.8185, -1.0190, 0.2027, -0.1016, 0.0811, 0.0494,
                                               0.1558, 1.3539)
     """Weights of the log-linear uncertainty model, one per :data:`EVIDENCE_FEATURES` entry, fitted by
-    ``tools/calibrate_stereo_uncertainty.py`` on 180 tuning pairs (``omnivo synth pairs --count 60
-    --seed 1000`` and ``--count 120 --seed 2000``)."""
+    ``tools/calibrate_stereo_uncertainty.py`` (the tuning pairs: README, stereo figures)."""
     uncertainty_bias: float = -0.8403
-    """Bias of the log-linear uncertainty model (log px; same fit, median |error| / σ = 0.6745)."""
+    """Bias of the log-linear uncertainty model (log px; the same fit, scaled so that median |error| / σ
+    = :data:`GAUSSIAN_MEDIAN_ABS`)."""
 
     def __post_init__(self):
         b = self.BACKEND

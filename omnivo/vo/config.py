@@ -45,9 +45,7 @@ class MatchingConfig:
     only inside the face's own 90° core, so a match may leave the core and stay on the face)."""
     blur_sigma_px: float = 1.0
     """Gaussian smoothing (ERP pixels) of the grey image before keypoints and flow: sensor noise
-    makes spurious corners and biases the flow in weakly textured regions (0 = off).  1.0 rather
-    than 1.5 since the robust alignment: on the tuning renders (seeds 21, 23, 24) sgbm RTE 0.0007 /
-    0.0053 / 0.0026 → 0.0006 / 0.0045 / 0.0024 m, gt 0.0007 / 0.0049 / 0.0021 → 0.0005 / 0.0040 / 0.0021 m."""
+    makes spurious corners and biases the flow in weakly textured regions (0 = off)."""
     grid_cells: int = 12
     """Keypoint grid per face side: one keypoint (best corner score) per cell."""
     min_corner_score: float = 1e-4
@@ -77,8 +75,7 @@ class LiftingConfig:
     max_depth_sigma_m: float = 1.0
     """Maximum depth standard deviation (m), σ_r = |∂r/∂d| · σ_d."""
     max_relative_depth_sigma: float = 0.2
-    """Maximum σ_r / r (sgbm on the rendered sequences: σ_r / r in [0.05, 0.1) → median depth error
-    1.8 %, [0.1, 0.2) → 4.4 %, [0.2, 1) → 12 %, above 1 → 36 %)."""
+    """Maximum relative depth σ, σ_r / r."""
     min_kept: int = 100
     """When fewer points pass the filter, the ``min_kept`` valid points of lowest σ_r / r are kept
     (far-only views are then tracked with their best depth instead of being lost)."""
@@ -88,8 +85,7 @@ class LiftingConfig:
     """Points farther than this are dropped (always)."""
     match_sigma_px: float = 0.2
     """Standard deviation of a match's direction, in ERP pixels (sets the across-ray covariance): the
-    core of the match errors against ray-cast truth (median 0.13–0.17 px on rendered sequences, with
-    a heavy tail that the robust kernel and the inlier threshold handle; ``tools/match_precision.py``)."""
+    core of the match errors, whose heavy tail the robust kernel and the inlier threshold handle."""
     min_disparity_sigma_px: float = 0.1
     """Floor of the disparity uncertainty (px) used in the covariance."""
     edge_noise_sigmas: float = 3.0
@@ -108,17 +104,14 @@ class AlignmentConfig:
     """Stop early once this probability of an all-inlier sample is reached."""
     inlier_chi2: float = 70.9
     """Inlier threshold on the squared Mahalanobis residual: 8.4 σ, so that matches off by up to
-    ≈ 1.7 px (the heavy tail of the match errors, 2–7 % above 1 px) stay inliers and are down-weighted
-    by the robust kernel rather than dropped (on synthetic Gaussian points: χ², 3 dof, beyond 99.99 %)."""
+    ≈ 1.7 px (the heavy tail of the match errors) stay inliers and are down-weighted by the robust
+    kernel rather than dropped."""
     min_inliers: int = 20
     """Fewer inliers = tracking failure."""
     robust_loss: Literal["huber", "cauchy", "none"] = "cauchy"
     """``huber``, ``cauchy`` or ``none`` (on the Mahalanobis residual)."""
     robust_scale: float = 2.0
-    """Kernel width in Mahalanobis units (with the 0.2 px match σ: weight ½ at 0.4 px across the ray).
-    On three tuning sequences (seeds 21, 23, 24; not the figures' sequences) Cauchy with σ 0.2 px
-    lowered the RTE from 0.0014 / 0.0151 / 0.0032 m (Huber 2, σ 0.5 px, χ² 11.34) to 0.0009 / 0.0135 /
-    0.0027 m with sgbm, 0.0010 / 0.0065 / 0.0030 → 0.0009 / 0.0047 / 0.0023 m with gt depth."""
+    """Kernel width in Mahalanobis units (with the 0.2 px match σ: weight ½ at 0.4 px across the ray)."""
     iterations: int = 10
     """Gauss-Newton iterations of the refinement."""
     weighting: Literal["covariance", "uniform"] = "covariance"
@@ -150,9 +143,7 @@ class PhotometricConfig:
     """One pixel per cell of this size (ERP pixels): the strongest gradient in the cell."""
     max_points: int = 1500
     """At most this many pixels, the strongest gradients among the cells' best (0 = no limit): fewer
-    pixels to warp in cluttered scenes (2800 in a chaotic render), and on the tuning renders 1500 was
-    as accurate as no limit (indoor sgbm RTE 0.5 against 0.7 mm; 1000 and 700: 0.5 mm indoors but
-    chaotic 1.3 / 1.4 against 1.2 mm)."""
+    pixels to warp in cluttered scenes."""
     min_gradient: float = 2.0
     """Minimum gradient magnitude (grey levels per pixel, images in [0, 255])."""
     max_abs_lat_deg: float = 80.0
@@ -162,12 +153,11 @@ class PhotometricConfig:
     depth (plus ``depth_noise_sigmas`` relative depth σ) is near a depth edge and is not used."""
     edge_window_px: int = 3
     """Side of that neighbourhood (near an occluding edge the smoothed grey value mixes two surfaces
-    that move differently; 7 leaves too few pixels in cluttered scenes: 275 in a chaotic render)."""
+    that move differently; a larger window leaves fewer usable pixels in cluttered scenes)."""
     depth_noise_sigmas: float = 3.0
     """Stereo noise allowed in that spread, in relative depth σ (σ_r / r)."""
     iterations: int = 2
-    """Gauss-Newton iterations (fewer when the step is small): from the 3D–3D result it converges in
-    two; 2, 3, 4 and 10 give the same RTE / RRE on the tuning renders (seeds 21, 23, 24)."""
+    """Gauss-Newton iterations (fewer when the step is small): from the 3D–3D result it converges in two."""
     robust_scale: float = 2.0
     """Cauchy kernel width in units of the residual σ."""
     min_noise_grey: float = 0.5
@@ -180,8 +170,7 @@ class PhotometricConfig:
     """Fewer usable pixels: the 3D–3D result is kept."""
     covariance_scale: float = 1.0
     """Factor on the photometric sandwich covariance before it is fused with the 3D–3D one (its
-    relative weight; tuning renders, seeds 21 / 23 / 24: 0.5, 1, 2.5, 5 gave an outdoor gt-depth RTE
-    of 2.3, 2.4, 2.7, 3.0 mm and sgbm 3.5, 3.4, 3.6, 3.8 mm)."""
+    relative weight)."""
 
 
 @dataclass
