@@ -1,7 +1,7 @@
 """omnivo.synth: the synthetic omnidirectional world.
 
-Procedural scenes (``scenes``: ``indoor``, ``outdoor``, ``chaotic``) built from Open3D primitives
-(``shapes``, ``furniture``) with solid-texture materials (``materials``, ``patterns``, ``noise``)
+Procedural scenes (``scenes``; the layouts ``indoor``, ``outdoor``, ``chaotic``, registered in
+``layouts``) built from Open3D primitives (``shapes``, ``furniture``) with solid-texture materials (``materials``, ``patterns``, ``noise``)
 and skies (``sky``); ERP ray casting of top-bottom rigs (``render``, ``rig``); smooth
 collision-free trajectories (``trajectory``); the generators behind ``omnivo synth``
 (``pairs``, ``sequence``, ``bench``) and a torch training dataset (``dataset``).

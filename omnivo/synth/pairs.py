@@ -19,9 +19,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.pairs import pair_name, prepare_pairs_folder, write_pair, write_pairs_index
+from .layouts import LAYOUTS, make_scene
 from .render import RenderConfig, render_rig
 from .rig import RigConfig, sample_rig
-from .scenes import LAYOUTS, make_scene, seeded_rng
+from .scenes import seeded_rng
 from .workers import run_ordered
 
 SCENE_STREAM = 1

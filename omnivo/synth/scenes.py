@@ -1,14 +1,9 @@
 """Synthetic scenes: one triangle mesh with a material per triangle, a sky, lights and free space.
 
 World frame: x right, y DOWN, z forward (the camera frame of a level rig with zero yaw); the floor
-or ground is the plane y = 0, so heights are negative y.  Layouts:
-
-- ``indoor``: rooms and corridors with doors/windows and furniture (``omnivo.synth.indoor``);
-- ``outdoor``: a yard with ground, buildings, trees, poles and a sky (``omnivo.synth.outdoor``);
-- ``realistic``: indoor or outdoor; ``chaotic``: random shapes floating in front of a background
-  (``omnivo.synth.chaotic``); ``mixed``: realistic or chaotic.
-
-``make_scene(layout, rng)`` is deterministic for a Generator state.
+or ground is the plane y = 0, so heights are negative y.  The layout builders (``indoor``,
+``outdoor``, ``chaotic``) assemble a :class:`Scene` with a :class:`SceneBuilder`; the registry of
+layouts, ``make_scene(layout, rng)``, is :mod:`omnivo.synth.layouts`.
 """
 
 from __future__ import annotations
@@ -17,17 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import InputError
 from .materials import Material, random_material
 from .shapes import Mesh, merge
 from .sky import Sky
 
-LAYOUTS = ("realistic", "indoor", "outdoor", "chaotic", "mixed")
-"""Values accepted for ``layout``."""
-INDOOR_PROBABILITY = 0.6
-"""Share of indoor scenes among ``realistic`` ones."""
-CHAOTIC_PROBABILITY = 0.5
-"""Share of chaotic scenes among ``mixed`` ones."""
 WARM_WHITE = np.array([1.0, 0.93, 0.82])
 COOL_WHITE = np.array([0.9, 0.95, 1.0])
 
@@ -129,24 +117,3 @@ def warm_white(rng: np.random.Generator, intensity: float) -> np.ndarray:
 def seeded_rng(*key: int) -> np.random.Generator:
     """A Generator seeded from a tuple of integers (seed, stream, index, …): independent streams."""
     return np.random.default_rng(np.random.SeedSequence([int(k) for k in key]))
-
-
-def resolve_layout(layout: str, rng: np.random.Generator) -> str:
-    """``realistic`` / ``mixed`` → a concrete kind: ``indoor``, ``outdoor`` or ``chaotic``."""
-    if layout not in LAYOUTS:
-        raise InputError(f"layout {layout!r} is not one of {', '.join(LAYOUTS)}")
-    if layout == "mixed":
-        layout = "chaotic" if rng.random() < CHAOTIC_PROBABILITY else "realistic"
-    if layout == "realistic":
-        layout = "indoor" if rng.random() < INDOOR_PROBABILITY else "outdoor"
-    return layout
-
-
-def make_scene(layout: str, rng: np.random.Generator) -> Scene:
-    """A random scene of ``layout`` (one of ``LAYOUTS``)."""
-    from .chaotic import chaotic_scene
-    from .indoor import indoor_scene
-    from .outdoor import outdoor_scene
-
-    builders = {"indoor": indoor_scene, "outdoor": outdoor_scene, "chaotic": chaotic_scene}
-    return builders[resolve_layout(layout, rng)](rng)

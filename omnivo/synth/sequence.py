@@ -27,12 +27,13 @@ from ..errors import InputError
 from ..io.calib import Calib
 from ..io.images import read_rgb
 from ..io.sequence import SequenceWriter
+from .layouts import LAYOUTS, make_scene
 from .materials import SRGB_GAMMA, albedo
 from .pairs import check_size
 from .render import (Camera, CameraEffects, RenderConfig, camera_image, draw_camera, exposure, pair_ground_truth,
                      render_view, render_views)
 from .rig import Rig
-from .scenes import LAYOUTS, Scene, make_scene, seeded_rng
+from .scenes import Scene, seeded_rng
 from .trajectory import Trajectory, TrajectoryConfig, plan_trajectory
 from .workers import run_ordered
 

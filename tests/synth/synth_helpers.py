@@ -7,7 +7,8 @@ from functools import lru_cache
 import numpy as np
 
 from omnivo.synth.render import CameraEffects, RenderConfig
-from omnivo.synth.scenes import Region, Scene, SceneBuilder, make_scene
+from omnivo.synth.layouts import make_scene
+from omnivo.synth.scenes import Region, Scene, SceneBuilder
 from omnivo.synth.shapes import Mesh, primitive
 from omnivo.synth.sky import make_sky
 

@@ -3,7 +3,7 @@ import pytest
 
 from omnivo.errors import InputError
 from omnivo.synth.materials import FAMILIES
-from omnivo.synth.scenes import LAYOUTS, make_scene, resolve_layout
+from omnivo.synth.layouts import LAYOUTS, make_scene, resolve_layout
 from omnivo.synth.shapes import PRIMITIVES, Mesh, merge, primitive, random_shape, standing
 
 from synth_helpers import scene
