@@ -1,5 +1,6 @@
 """The package layering of the README ("Arrows point down"), read from the source: every omnivo
-subpackage imports only packages below it, ``geometry`` none at all."""
+subpackage imports only packages below it, ``geometry`` none at all, and no module takes part in a
+circle of module-level imports (inside a package or across packages)."""
 
 import ast
 from collections import defaultdict
@@ -41,6 +42,72 @@ def package_imports(root: Path = ROOT) -> dict[str, set[str]]:
     return edges
 
 
+def _module_name(path: Path, root: Path) -> str:
+    parts = [root.name, *path.relative_to(root).with_suffix("").parts]
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def _module_level(body: list[ast.stmt]):
+    """The statements run when the module is imported: not function bodies, not ``if TYPE_CHECKING:``."""
+    for node in body:
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+            continue
+        yield node
+        if isinstance(node, ast.If):
+            test = node.test
+            checking = "TYPE_CHECKING" in (getattr(test, "id", None), getattr(test, "attr", None))
+            yield from _module_level(([] if checking else node.body) + node.orelse)
+        elif isinstance(node, (ast.Try, ast.With, ast.ClassDef)):
+            blocks = [node.body] + [getattr(node, k, []) for k in ("orelse", "finalbody")]
+            blocks += [h.body for h in getattr(node, "handlers", [])]
+            yield from _module_level([stmt for block in blocks for stmt in block])
+
+
+def module_imports(root: Path = ROOT) -> dict[str, set[str]]:
+    """{module: the modules of ``root``'s package it imports at module level}, e.g. ``from .base import x``
+    → ``….base``; ``from . import m`` → ``….m`` when that is a module, else the package."""
+    paths = {_module_name(p, root): p for p in root.rglob("*.py")}
+    edges: dict[str, set[str]] = {name: set() for name in paths}
+    for name, path in paths.items():
+        package = name.split(".") if path.stem == "__init__" else name.split(".")[:-1]
+        for node in _module_level(ast.parse(path.read_text(encoding="utf-8")).body):
+            for target in _imported_modules(node, package):
+                names = [a.name for a in node.names] if isinstance(node, ast.ImportFrom) else []
+                for sub in [f"{target}.{n}" for n in names if f"{target}.{n}" in paths] or [target]:
+                    if sub in paths and sub != name:
+                        edges[name].add(sub)
+    return edges
+
+
+def import_cycles(edges: dict[str, set[str]]) -> list[list[str]]:
+    """The circles of the graph: its strongly connected components of more than one module (Tarjan)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    cycles: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in sorted(edges.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while not component or component[-1] != v:
+                component.append(stack.pop())
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(edges):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
 class TestLayering:
     def test_every_package_is_placed(self):
         packages = {p.name for p in ROOT.iterdir() if (p / "__init__.py").is_file()}
@@ -64,3 +131,19 @@ class TestLayering:
         (pkg / "__init__.py").write_text("")
         (pkg / "m.py").write_text("from ..b import x\nimport omnivo.c.d\nfrom . import sibling\n")
         assert package_imports(tmp_path) == {"a": {"b", "c"}}
+
+    def test_no_circle_of_module_level_imports(self):
+        assert import_cycles(module_imports()) == []
+
+    def test_the_circle_finder_sees_a_circle_inside_a_package(self, tmp_path):
+        pkg = tmp_path / "p"
+        (pkg / "sub").mkdir(parents=True)
+        (pkg / "__init__.py").write_text("")
+        (pkg / "sub" / "__init__.py").write_text("from . import a\n")
+        (pkg / "sub" / "a.py").write_text("from .b import f\n\ndef g():\n    from . import c\n")
+        (pkg / "sub" / "b.py").write_text("import typing\nif typing.TYPE_CHECKING:\n    pass\nfrom p.sub.a import x\n")
+        (pkg / "sub" / "c.py").write_text("from typing import TYPE_CHECKING\nif TYPE_CHECKING:\n    from .a import g\n")
+        edges = module_imports(pkg)
+        assert edges == {"p": set(), "p.sub": {"p.sub.a"}, "p.sub.a": {"p.sub.b"}, "p.sub.b": {"p.sub.a"},
+                         "p.sub.c": set()}
+        assert import_cycles(edges) == [["p.sub.a", "p.sub.b"]]

@@ -129,7 +129,7 @@ def measure_sequence(seq_path: Path, cfg, pairs: int, noise: list[float]) -> dic
     from omnivo.geometry.poses import relative, transform_points
     from omnivo.io.sequence import open_sequence
     from omnivo.vo.flow import make_flow
-    from omnivo.vo.gt_depth import GroundTruthDepth
+    from omnivo.stereo.gt_depth import GroundTruthDepth
     from omnivo.vo.matching import CubemapMatcher
 
     seq = open_sequence(seq_path)

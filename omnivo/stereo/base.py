@@ -1,4 +1,5 @@
-"""The stereo interface: results, typed backend configs, input checks and the backend registry.
+"""The stereo interface: results, typed backend configs, input checks, the backend registry and the
+frame protocol (:func:`stereo_for_frame`).
 
 A backend is a :class:`StereoMatcher` subclass registered by name::
 
@@ -31,7 +32,7 @@ from ..geometry.erp import fov_radians, lat_range, polar_angle_rows
 MAX_CACHED_GEOMETRIES = 4
 """Lookup-table sets kept per matcher (one per distinct image geometry seen recently)."""
 
-_BUILTIN_MODULES = ("sgbm", "cubemap_backend", "hos")
+_BUILTIN_MODULES = ("sgbm", "cubemap_backend", "hos", "gt_depth")
 """Modules of this package that register built-in backends (imported on first registry use)."""
 
 
@@ -227,3 +228,12 @@ def load(name: str, **config) -> StereoMatcher:
     """Create the backend ``name`` with config keys overriding its documented defaults."""
     cls = backend_class(name)
     return cls(from_dict(cls.Config, config, config_where(name)))
+
+
+def stereo_for_frame(matcher, frame, calib) -> StereoResult:
+    """Run a stereo backend on a frame: ``matcher.from_frame(frame, calib)`` when it has one
+    (oracles such as ``gt``), else ``matcher(frame.top, frame.bottom, calib)``."""
+    from_frame = getattr(matcher, "from_frame", None)
+    if from_frame is not None:
+        return from_frame(frame, calib)
+    return matcher(frame.top, frame.bottom, calib)

@@ -18,11 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from omnivo.geometry.poses import invert, rotation_angle
-from omnivo.stereo import StereoResult
+from omnivo.stereo import StereoResult, stereo_for_frame
 from .alignment import AlignmentResult, align
 from .config import OdometryConfig
 from .flow import make_flow
-from .gt_depth import stereo_for_frame
 from .keyframes import KeyframeSelector, TrackedView
 from .lifting import lift
 from .matching import CubemapMatcher, Matches

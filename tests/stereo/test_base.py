@@ -13,7 +13,8 @@ from omnivo.stereo.base import MAX_CACHED_GEOMETRIES, RigGeometry, StereoResult
 
 class TestRegistry:
     def test_builtins_available(self):
-        assert {"sgbm", "cubemap"} <= set(stereo.available())
+        assert {"sgbm", "cubemap", "hos", "gt"} <= set(stereo.available())
+        assert set(IMAGE_BACKENDS) == set(stereo.available()) - {"gt"}
 
     def test_unknown_backend_names_the_choices(self):
         with pytest.raises(ConfigError, match="unknown stereo backend 'nope'.*sgbm"):
@@ -118,13 +119,11 @@ CONTRACT_MEDIAN_ERROR_PX = {"hos": 2.0}
 `hos` checkpoint is the under-trained CPU `tiny` (README: 37 min of training): 1.26 px here."""
 
 
-def _image_backend(name: str) -> None:
-    """Skip oracle backends that work on whole frames (``from_frame``, e.g. the odometry's ``gt``)."""
-    if hasattr(stereo.backend_class(name), "from_frame"):
-        pytest.skip(f"'{name}' is a frame oracle, not an image matcher (tested with its owner)")
+IMAGE_BACKENDS = [name for name in stereo.available() if not hasattr(stereo.backend_class(name), "from_frame")]
+"""The backends that match image pairs: not the frame oracles (``from_frame``: ``gt``, test_gt_depth.py)."""
 
 
-@pytest.mark.parametrize("name", stereo.available())
+@pytest.mark.parametrize("name", IMAGE_BACKENDS)
 class TestContract:
     """Shapes, dtypes, units and invalid marking of every registered backend."""
 
@@ -138,7 +137,6 @@ class TestContract:
             pytest.skip(f"'{name}': {reason}")
 
     def test_result_contract(self, name, room_pair):
-        _image_backend(name)
         from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 
         top, bottom, _, gt, calib = room_pair
@@ -159,7 +157,6 @@ class TestContract:
         assert np.median(np.abs(r.disparity - gt)[r.valid]) < CONTRACT_MEDIAN_ERROR_PX.get(name, 0.5)
 
     def test_tables_cached_per_geometry(self, name, room_pair):
-        _image_backend(name)
         top, bottom, _, _, calib = room_pair
         m = stereo.load(name)
         m(top, bottom, calib)

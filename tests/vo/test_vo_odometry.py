@@ -6,7 +6,7 @@ import pytest
 from omnivo.geometry.poses import invert, relative, rotation_angle
 from omnivo.io.calib import Calib
 from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
-from omnivo.vo.gt_depth import GroundTruthDepth
+from omnivo.stereo.gt_depth import GroundTruthDepth
 from omnivo.vo.odometry import STATUS_INIT, STATUS_LOST, STATUS_TRACKED, Odometry
 
 from vo_scene import BoxRoom, render_frames, smooth_trajectory

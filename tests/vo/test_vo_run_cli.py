@@ -109,7 +109,7 @@ class TestPrefetch:
     @pytest.mark.parametrize("overlap", [True, False])  # stereo in its own thread, or between the reads
     def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
                                                                    monkeypatch):
-        from omnivo.vo.gt_depth import GroundTruthDepth
+        from omnivo.stereo.gt_depth import GroundTruthDepth
         from omnivo.vo.run import READ_AHEAD, run_sequence
 
         assert READ_AHEAD >= 2

@@ -2,12 +2,12 @@ import numpy as np
 import pytest
 
 import omnivo.stereo
-import omnivo.vo  # noqa: F401  (registers 'gt')
 from omnivo.errors import InputError, SequenceError
 from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 from omnivo.io.calib import Calib
 from omnivo.io.sequence import Frame
-from omnivo.vo.gt_depth import GroundTruthDepth, stereo_for_frame
+from omnivo.stereo import stereo_for_frame
+from omnivo.stereo.gt_depth import GroundTruthDepth
 
 
 def frame(depth):

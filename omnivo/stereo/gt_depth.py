@@ -3,9 +3,8 @@
 ``omnivo run SEQ --stereo gt`` separates stereo error from odometry error.  The images cannot give
 ground-truth depth, so this backend implements the *frame* protocol: a stereo backend with a
 ``from_frame(frame, calib)`` method is called with the whole :class:`~omnivo.io.sequence.Frame`
-(see :func:`stereo_for_frame`); calling it with an image pair is an error.
-
-Importing this module registers the backend with :mod:`omnivo.stereo` (``omnivo.vo`` imports it).
+(see :func:`omnivo.stereo.base.stereo_for_frame`); calling it with an image pair is an error.
+Registered like the other built-in backends (``omnivo.stereo.load("gt")``).
 """
 
 from __future__ import annotations
@@ -14,9 +13,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from omnivo.errors import InputError, SequenceError
-from omnivo.geometry.spherical_stereo import depth_to_disparity_px
-from omnivo.stereo import StereoMatcher, StereoResult, register
+from ..errors import InputError, SequenceError
+from ..geometry.spherical_stereo import depth_to_disparity_px
+from .base import StereoMatcher, StereoResult, register
 
 
 @dataclass
@@ -50,11 +49,3 @@ class GroundTruthDepth(StereoMatcher):
             valid=valid,
         )
 
-
-def stereo_for_frame(matcher, frame, calib) -> StereoResult:
-    """Run a stereo backend on a frame: ``matcher.from_frame(frame, calib)`` when it has one
-    (oracles such as ``gt``), else ``matcher(frame.top, frame.bottom, calib)``."""
-    from_frame = getattr(matcher, "from_frame", None)
-    if from_frame is not None:
-        return from_frame(frame, calib)
-    return matcher(frame.top, frame.bottom, calib)
