@@ -33,6 +33,7 @@ import cv2
 import numpy as np
 
 from ._backend import as_float, is_torch, ns
+from .bilinear import bilinear_taps
 from .erp import pixel_to_ray, ray_grid, ray_to_pixel
 from .resample import ErpSampler, RemapMaps
 
@@ -266,16 +267,12 @@ def _atlas_ring(cfg: CubemapConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     faces = np.repeat(np.arange(NUM_FACES), ring.sum())
     rx, ry = np.tile(x[ring], NUM_FACES), np.tile(y[ring], NUM_FACES)
     src_face, sx, sy, _ = ray_to_face_pixel(face_pixel_to_ray(faces, rx, ry, cfg), cfg)
-    sx, sy = np.clip(sx, 0, n - 1), np.clip(sy, 0, n - 1)
-    x0 = np.clip(np.floor(sx), 0, max(n - 2, 0)).astype(np.int64)
-    y0 = np.clip(np.floor(sy), 0, max(n - 2, 0)).astype(np.int64)
-    x1, y1 = np.minimum(x0 + 1, n - 1), np.minimum(y0 + 1, n - 1)
-    wx, wy = sx - x0, sy - y0
+    taps = bilinear_taps(sx, sy, n, n, outside="clamp")
+    (y0, y1), (x0, x1) = taps.rows, taps.cols
     base = src_face * n * n
     src = np.stack([base + y0 * n + x0, base + y0 * n + x1, base + y1 * n + x0, base + y1 * n + x1], axis=-1)
-    weights = np.stack([(1 - wx) * (1 - wy), wx * (1 - wy), (1 - wx) * wy, wx * wy], axis=-1)
     dst = (faces * (n + 2) + (ry + 1)) * (n + 2) + (rx + 1)
-    return dst, src, weights.astype(np.float32)
+    return dst, src, taps.weights().T.astype(np.float32)
 
 
 def _cast_like(values: np.ndarray, dtype: np.dtype) -> np.ndarray:

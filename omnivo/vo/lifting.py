@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from omnivo.geometry.bilinear import bilinear_taps
 from omnivo.geometry.erp import is_full_sphere, lat_range, ray_to_lonlat, ray_to_pixel
 from omnivo.geometry.spherical_stereo import ddepth_ddisparity, depth_to_disparity
 from .config import LiftingConfig
@@ -49,7 +50,8 @@ class LiftedPoints:
 
 def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg=None,
                  baseline: float | None = None, noise_sigmas: float = 0.0, min_sigma: float = 0.0):
-    """Bilinear depth and disparity σ of an ERP map at rays.
+    """Bilinear depth and disparity σ of an ERP map at rays (:mod:`omnivo.geometry.bilinear`, the
+    weighted-sum form; u wraps around a full sphere).
 
     rays: (N, 3); depth: (H, W) m (0 = invalid); sigma: (H, W) px, floored at ``min_sigma`` where read.
     Returns (depth (N,), sigma (N,), ok (N,) bool); ``ok`` False where a neighbour is invalid or
@@ -60,26 +62,13 @@ def sample_depth(rays: np.ndarray, depth: np.ndarray, sigma: np.ndarray, fov_deg
     """
     h, w = depth.shape
     u, v = ray_to_pixel(rays, w, h, fov_deg)
-    wrap = is_full_sphere(fov_deg)
-    inside = np.isfinite(u) & np.isfinite(v) & (v >= 0) & (v <= h - 1)
-    if not wrap:
-        inside &= (u >= 0) & (u <= w - 1)
-    u = np.where(inside, u, 0.0)
-    v = np.where(inside, v, 0.0)
-    u0 = np.floor(u).astype(np.int64)
-    v0 = np.minimum(np.floor(v).astype(np.int64), h - 2)
-    au, av = u - u0, v - v0
-    u1 = (u0 + 1) % w if wrap else np.minimum(u0 + 1, w - 1)
-    u0 = u0 % w if wrap else u0
-    corners = [(v0, u0), (v0, u1), (v0 + 1, u0), (v0 + 1, u1)]
-    weights = [(1 - av) * (1 - au), (1 - av) * au, av * (1 - au), av * au]
-    d = np.stack([depth[r, c] for r, c in corners])
-    s = np.maximum(np.stack([sigma[r, c] for r, c in corners]), min_sigma)
-    ok = inside & (d > 0).all(0) & np.isfinite(d).all(0) & np.isfinite(s).all(0)
+    taps = bilinear_taps(u, v, h, w, wrap=is_full_sphere(fov_deg))
+    d = taps.corners(depth)
+    s = np.maximum(taps.corners(sigma), min_sigma)
+    ok = taps.inside & (d > 0).all(0) & np.isfinite(d).all(0) & np.isfinite(s).all(0)
     d_min = np.where(ok, d.min(0), 1.0)
-    wts = np.stack(weights)
-    r = (wts * np.where(ok, d, 0.0)).sum(0)
-    sig = (wts * np.where(ok, s, 0.0)).sum(0)
+    r = taps.combine(np.where(ok, d, 0.0))
+    sig = taps.combine(np.where(ok, s, 0.0))
     allowed = math.tan(math.radians(MAX_INCIDENCE_DEG)) * lat_range(fov_deg) / h
     if baseline is not None and noise_sigmas > 0:
         rel = depth_sigma(rays, np.where(ok, r, 1.0), sig, baseline, h, fov_deg) / np.where(ok, r, 1.0)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from omnivo.geometry.bilinear import bilinear_taps
 from omnivo.geometry.cubemap import (NUM_FACES, CubemapConfig, CubemapProjector, face_pixel_to_ray,
                                      ray_to_face_pixel)
 from .config import MatchingConfig
@@ -96,24 +97,6 @@ class Matches:
                        self.fb_rejected, self.reprojected)
 
 
-def sample_faces(maps: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Bilinear samples of per-face maps at face pixel coordinates (clamped to the face).
-
-    maps: (6, N, N, C); face: (M,) int; xy: (M, 2) → (M, C).
-    """
-    n = maps.shape[1]
-    x = np.clip(xy[:, 0], 0, n - 1)
-    y = np.clip(xy[:, 1], 0, n - 1)
-    x0 = np.minimum(np.floor(x).astype(np.int64), n - 2)
-    y0 = np.minimum(np.floor(y).astype(np.int64), n - 2)
-    ax, ay = (x - x0)[:, None], (y - y0)[:, None]
-    v00 = maps[face, y0, x0]
-    v01 = maps[face, y0, x0 + 1]
-    v10 = maps[face, y0 + 1, x0]
-    v11 = maps[face, y0 + 1, x0 + 1]
-    return (1 - ay) * ((1 - ax) * v00 + ax * v01) + ay * ((1 - ax) * v10 + ax * v11)
-
-
 class CubemapMatcher:
     """Keypoints and flow matches on the cubemap of an ERP camera of fixed size.
 
@@ -170,9 +153,11 @@ class CubemapMatcher:
     def _sample_flow(self, flow: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Flow in face pixels at face coordinates, from a dense flow at the flow resolution."""
         s = self._flow_size / self.face_size
-        if s == 1.0:
-            return sample_faces(flow, face, xy)
-        return sample_faces(flow, face, (xy + 0.5) * s - 0.5) / s
+        at = xy if s == 1.0 else (xy + 0.5) * s - 0.5
+        n = flow.shape[1]
+        taps = bilinear_taps(at[:, 0], at[:, 1], n, n, outside="clamp")   # a point off the face reads its border
+        values = taps.interpolate(flow, face, form="weights")
+        return values if s == 1.0 else values / s
 
     def keypoints(self, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Best Shi-Tomasi corner per grid cell of each face's core.

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from omnivo.geometry.bilinear import bilinear_taps
 from omnivo.geometry.erp import is_full_sphere, point_to_pixel_jacobian, ray_grid
 from omnivo.geometry.poses import invert, retract, rotation_angle
 from .alignment import GN_STEP_TOL, influence_slope, robust_weights, sandwich_product
@@ -156,33 +157,6 @@ def prepare_frame(rgb: np.ndarray, stereo, baseline: float, cfg: PhotometricConf
     return PhotometricFrame(stack, rays * r[:, None], rays, stack[rows[keep], cols[keep], 0].astype(np.float64), s_r)
 
 
-def sample_bilinear(stack: np.ndarray, u: np.ndarray, v: np.ndarray, wrap: bool) -> tuple[np.ndarray, np.ndarray]:
-    """Bilinear samples of (H, W, C) maps at index coordinates u, v (N,) → ((N, C), inside (N,) bool).
-
-    u wraps around for a full sphere; rows must lie in [0, H − 1] (else ``inside`` is False)."""
-    h, w = stack.shape[:2]
-    inside = np.isfinite(u) & np.isfinite(v) & (v >= 0) & (v <= h - 1)
-    if not wrap:
-        inside &= (u >= 0) & (u <= w - 1)
-    u = np.where(inside, u, 0.0)
-    v = np.where(inside, v, 0.0)
-    u0f, v0f = np.floor(u), np.minimum(np.floor(v), h - 2)
-    au, av = (u - u0f)[:, None], (v - v0f)[:, None]
-    u0, v0 = u0f.astype(np.int64), v0f.astype(np.int64)
-    if wrap:
-        u0, u1 = u0 % w, (u0 + 1) % w
-    else:
-        u0 = np.minimum(u0, w - 2)
-        u1 = u0 + 1
-        au = (u - u0)[:, None]
-    flat = stack.reshape(h * w, -1)
-    r0, r1 = v0 * w, (v0 + 1) * w
-    a, b, c, d = flat[r0 + u0], flat[r0 + u1], flat[r1 + u0], flat[r1 + u1]
-    top = a + au * (b - a)
-    bot = c + au * (d - c)
-    return top + av * (bot - top), inside
-
-
 def _linearise(T, gain, bias, ref: PhotometricFrame, stack, fov_deg, wrap, max_lat):
     """Residuals e (n,), Jacobians J (n, 8) and the depth term's ∂e/∂r (n,) of the pixels that land
     inside the target image (their indices: (n,))."""
@@ -190,7 +164,8 @@ def _linearise(T, gain, bias, ref: PhotometricFrame, stack, fov_deg, wrap, max_l
     Y = (ref.points - t) @ R                       # T⁻¹ X in the current frame
     h, w = stack.shape[:2]
     u, v, Jpi = point_to_pixel_jacobian(Y, w, h, fov_deg)
-    vals, inside = sample_bilinear(stack, u, v, wrap)
+    taps = bilinear_taps(u, v, h, w, wrap=wrap)   # rows must lie in [0, H − 1]
+    vals, inside = taps.interpolate(stack), taps.inside
     lat_ok = Y[:, 1] ** 2 <= math.sin(max_lat) ** 2 * np.einsum("ni,ni->n", Y, Y)
     idx = np.nonzero(inside & lat_ok)[0]
     vals, Jpi, Y = vals[idx], Jpi[idx], Y[idx]

@@ -7,7 +7,7 @@ from omnivo.geometry.cubemap import NUM_FACES, ray_to_face_pixel
 from omnivo.geometry.poses import exp_so3, invert, make_pose, transform_points
 from omnivo.vo.config import FlowConfig, MatchingConfig
 from omnivo.vo.flow import make_flow
-from omnivo.vo.matching import CubemapMatcher, auto_face_size, sample_faces
+from omnivo.vo.matching import CubemapMatcher, auto_face_size
 
 from vo_scene import BoxRoom
 
@@ -94,12 +94,3 @@ class TestMatch:
         black = m.view(np.zeros((H, W, 3), np.uint8))
         assert black.num_keypoints == 0
         assert len(m.match(black, m.view(pair[3]))) == 0
-
-
-class TestSampleFaces:
-    def test_bilinear_of_a_linear_map_is_exact(self):
-        n = 8
-        y, x = np.mgrid[0:n, 0:n].astype(np.float64)
-        maps = np.stack([np.stack([2 * x + 3 * y], -1)] * NUM_FACES)
-        xy = np.array([[1.25, 2.5], [6.9, 0.1]])
-        np.testing.assert_allclose(sample_faces(maps, np.array([0, 5]), xy)[:, 0], 2 * xy[:, 0] + 3 * xy[:, 1])

@@ -8,8 +8,7 @@ from omnivo.geometry.poses import euler_rig_rotation, invert, make_pose, rotatio
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
 from omnivo.stereo import StereoResult
 from omnivo.vo.config import PhotometricConfig
-from omnivo.vo.photometric import (PixelTables, _best_per_cell, image_stack, prepare_frame, refine,
-                                   sample_bilinear)
+from omnivo.vo.photometric import PixelTables, _best_per_cell, image_stack, prepare_frame, refine
 
 from vo_scene import BoxRoom
 
@@ -50,22 +49,6 @@ class TestImageStack:
         # the full sphere wraps: column 0's left neighbour is column W - 1 (a step down of 128)
         assert s[0, 0, 1] == pytest.approx(0.5 * (grey[0, 1] - float(grey[0, -1])))
         assert image_stack(grey, 0.0, wrap=False)[0, 0, 1] == pytest.approx(float(grey[0, 1]) - grey[0, 0])
-
-
-class TestSampleBilinear:
-    def test_exact_on_linear_maps_and_wraps_around(self):
-        v, u = np.mgrid[0:H, 0:W].astype(np.float32)
-        stack = np.stack([2.0 * u + 3.0 * v, v, np.ones_like(u)], -1)
-        rng = np.random.default_rng(0)
-        uu, vv = rng.uniform(0, W - 1, 100), rng.uniform(0, H - 1, 100)
-        out, inside = sample_bilinear(stack, uu, vv, wrap=True)
-        assert inside.all()
-        np.testing.assert_allclose(out[:, 0], 2 * uu + 3 * vv, rtol=1e-5)
-        # between the last column and the first: half way from value(W - 1) back to value(0)
-        out, _ = sample_bilinear(stack, np.array([W - 0.5]), np.array([10.0]), wrap=True)
-        assert out[0, 0] == pytest.approx(0.5 * (2 * (W - 1) + 0.0) + 30.0)
-        _, inside = sample_bilinear(stack, np.array([W - 0.5, 5.0]), np.array([10.0, H - 0.5]), wrap=False)
-        assert not inside.any()
 
 
 class TestSelection:
