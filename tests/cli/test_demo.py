@@ -13,6 +13,7 @@ import pytest
 from omnivo.cli import demo
 from omnivo.cli.main import main
 from omnivo.errors import SequenceError
+from omnivo.synth.sequence import SequenceConfig, generate_sequence
 
 FRAMES = 3
 SEED = 1
@@ -42,16 +43,14 @@ def test_bad_rerun_mode_fails_before_running(tmp_path, capsys):
 @pytest.fixture(scope="module")
 def tiny_sequence(tmp_path_factory):
     """A 3-frame rendered indoor sequence at the default 512 × 256 (the synthetic world, ~3 s)."""
-    synth = pytest.importorskip("omnivo.synth.sequence")
     root = tmp_path_factory.mktemp("seq") / "tiny"
-    synth.generate_sequence(root, synth.SequenceConfig(frames=FRAMES, seed=SEED, extras=False))
+    generate_sequence(root, SequenceConfig(frames=FRAMES, seed=SEED, extras=False))
     return root
 
 
 @pytest.fixture(scope="module")
 def demo_run(tiny_sequence, tmp_path_factory):
     """``omnivo demo`` on the tiny sequence with a saved rerun recording → (status, out, rrd, stdout)."""
-    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there")
     out = tmp_path_factory.mktemp("demo") / "out"
     rrd = out / "live.rrd"
     argv = ["demo", "--sequence", str(tiny_sequence), "--out", str(out), "--rerun", f"save:{rrd}"]
@@ -111,7 +110,6 @@ class TestDemoRun:
 
 def test_no_ground_truth_no_report(tiny_sequence, tmp_path):
     """Without groundtruth.tum: the run outputs and a line saying why there is no evaluation."""
-    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there")
     seq = tmp_path / "nogt"
     shutil.copytree(tiny_sequence, seq, ignore=shutil.ignore_patterns("groundtruth.tum", "depth", "scene.ply"))
     result = demo.run_demo(tmp_path / "out", max_frames=2, sequence=seq)

@@ -147,7 +147,7 @@ class TestFacePixelToRay:
         np.testing.assert_allclose(a, b, atol=1e-15)
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         cfg = CubemapConfig(face_size=16, fov_deg=100.0)
         face, x, y = np.array([0, 2, 4, 5]), np.array([0.0, 3.2, 15.0, 7.5]), np.array([1.0, 9.0, 2.5, 15.5])
         ref = face_pixel_to_ray(face, x, y, cfg)
@@ -196,7 +196,7 @@ class TestRayToFacePixel:
         assert not inside and x > 7.5
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         cfg = CubemapConfig(face_size=16, fov_deg=100.0)
         rays = np.random.default_rng(1).normal(size=(50, 3))
         ref = ray_to_face_pixel(rays, cfg)

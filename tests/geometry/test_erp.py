@@ -124,7 +124,7 @@ class TestRayToLonlat:
         assert abs(lon2 - lon) < 1e-9 and abs(lat2 - lat) < 1e-9
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         rays = np.random.default_rng(1).normal(size=(20, 3))
         out = ray_to_lonlat(torch.as_tensor(rays))
         for a, b in zip(out, ray_to_lonlat(rays)):
@@ -147,7 +147,7 @@ class TestPixelToRay:
         assert abs(u2 - u) < 1e-9 and abs(v2 - v) < 1e-9
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         u, v = np.array([0.0, 10.5, 99.0]), np.array([3.0, 0.0, 49.0])
         out = pixel_to_ray(torch.as_tensor(u), torch.as_tensor(v), 100, 50, PARTIAL_FOV)
         np.testing.assert_allclose(out.numpy(), pixel_to_ray(u, v, 100, 50, PARTIAL_FOV), atol=1e-15)

@@ -48,7 +48,7 @@ class TestHeadingRotation:
                                    np.stack([np.sin(lon), 0 * lon, np.cos(lon)], -1), atol=1e-15)
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         lon = np.array([0.1, -2.0])
         np.testing.assert_allclose(heading_rotation(torch.as_tensor(lon)).numpy(), heading_rotation(lon), atol=1e-15)
 
@@ -67,7 +67,7 @@ class TestCamToHeadingAligned:
         np.testing.assert_allclose(cam_to_heading_aligned(n, lon), expected, atol=1e-14)
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         n, lon = np.random.default_rng(1).normal(size=(5, 3)), np.linspace(-1, 1, 5)
         out = cam_to_heading_aligned(torch.as_tensor(n), torch.as_tensor(lon))
         np.testing.assert_allclose(out.numpy(), cam_to_heading_aligned(n, lon), atol=1e-15)

@@ -95,7 +95,7 @@ class TestRigRectification:
         np.testing.assert_allclose(self.rig.T_rect_bottom[:3, :3], self.rig.R_rect_bottom)
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         rays = np.random.default_rng(3).normal(size=(10, 3))
         out = self.rig.rays_to_rect(torch.as_tensor(rays), "bottom")
         np.testing.assert_allclose(out.numpy(), self.rig.rays_to_rect(rays, "bottom"), atol=1e-15)

@@ -81,7 +81,7 @@ class TestDisparityToDepth:
         np.testing.assert_array_equal(disparity_to_depth(np.array([0.0, -0.1]), 1.0, 0.3), [np.inf, np.inf])
 
     def test_torch_matches_numpy(self):
-        torch = pytest.importorskip("torch")
+        import torch
         d, th = np.array([0.01, 0.2, 0.0]), np.array([0.5, 2.0, 1.0])
         out = disparity_to_depth(torch.as_tensor(d), torch.as_tensor(th), 0.3)
         np.testing.assert_allclose(out.numpy(), disparity_to_depth(d, th, 0.3))
@@ -193,7 +193,7 @@ class TestTopToBottomGridNormalized:
         np.testing.assert_allclose((grid[1, ..., 1] + 1) / 2 * 5 - 0.5, my, atol=1e-5)
 
     def test_grid_sample_equals_cv2_remap(self):
-        torch = pytest.importorskip("torch")
+        import torch
         rng = np.random.default_rng(7)
         top = rng.random((12, 20)).astype(np.float32)
         disp = rng.uniform(0, 2, (12, 20)).astype(np.float32)

@@ -12,8 +12,6 @@ from omnivo.errors import InputError
 from omnivo.geometry.poses import make_pose, exp_so3
 from omnivo.viz import rerun_view as rv
 
-pytest.importorskip("rerun")
-
 H, W, FACE = 32, 64, 16
 NUM_FRAMES = 4
 NUM_MATCHES = 40
@@ -109,7 +107,8 @@ def fake_views(rng, count=NUM_FRAMES, gt_offset=None):
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """Four frames and a final mesh saved to an .rrd; returns (views, content)."""
-    o3d = pytest.importorskip("open3d")
+    import open3d as o3d
+
     path = tmp_path_factory.mktemp("rrd") / "sub" / "run.rrd"
     views = fake_views(np.random.default_rng(0))
     mesh = o3d.geometry.TriangleMesh.create_box(1.0, 2.0, 3.0)
@@ -297,11 +296,11 @@ class TestLogger:
 
 
 class TestFrameResultAdapter:
-    """frame_view on the tracker's real FrameResult (skipped when omnivo.vo is not there)."""
+    """frame_view on the tracker's real FrameResult."""
 
     def make_result(self, rng):
-        odometry = pytest.importorskip("omnivo.vo.odometry")
         from omnivo.stereo import StereoResult
+        from omnivo.vo import odometry
         from omnivo.vo.matching import Matches
 
         m = 10
