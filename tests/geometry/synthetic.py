@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 from hypothesis import settings
 
+from box_caster import cast_box
 from omnivo.geometry.erp import ray_grid
 
 # Smooth multi-frequency texture: wave vectors (rad per unit length of the argument), phases.
@@ -44,22 +45,6 @@ def psnr(a: np.ndarray, b: np.ndarray, mask: np.ndarray | None = None, peak: flo
     return float(10 * np.log10(peak ** 2 / np.mean(err)))
 
 
-def cast_box(origins: np.ndarray, dirs: np.ndarray, lo=ROOM_MIN, hi=ROOM_MAX):
-    """Rays from inside an axis-aligned box: origins, dirs (*, 3) (world) → (t (*), normal (*, 3)).
-
-    t is the distance along the unit direction to the wall; normal is the wall's unit normal
-    pointing into the room (towards the origin side).
-    """
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = np.where(dirs > 0, hi, lo)
-        t_axis = np.where(dirs != 0, (bound - origins) / dirs, np.inf)
-    axis = np.argmin(t_axis, axis=-1)
-    t = np.take_along_axis(t_axis, axis[..., None], axis=-1)[..., 0]
-    d_axis = np.take_along_axis(dirs, axis[..., None], axis=-1)[..., 0]
-    normal = -np.sign(d_axis)[..., None] * np.eye(3)[axis]
-    return t, normal
-
-
 def render_box_room(height: int, width: int, centre_world, R_world_cam=None, fov_deg=None):
     """Ray-cast the textured box room from an ERP camera.
 
@@ -71,7 +56,7 @@ def render_box_room(height: int, width: int, centre_world, R_world_cam=None, fov
     rays_cam = ray_grid(height, width, fov_deg)
     dirs = rays_cam @ R.T
     origin = np.broadcast_to(np.asarray(centre_world, dtype=np.float64), dirs.shape)
-    t, n_world = cast_box(origin, dirs)
+    t, _, n_world = cast_box(origin, dirs, ROOM_MIN, ROOM_MAX)
     points = origin + t[..., None] * dirs
     return {
         "image": texture(points, 3, ROOM_TEXTURE_SCALE).astype(np.float32),

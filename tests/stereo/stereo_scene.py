@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from box_caster import cast_box
 from omnivo.geometry.erp import ray_grid
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
 
@@ -33,16 +34,6 @@ class Scene:
     """Highest spatial frequency of the texture in rad/m."""
     flat: bool = False
     """True: constant grey (a texture-less scene)."""
-
-
-def _intersect_box(origin, rays, lo, hi):
-    """Exit distance of rays (N, 3) from inside the box."""
-    o = np.asarray(origin, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t_hi = (np.asarray(hi) - o) / rays
-        t_lo = (np.asarray(lo) - o) / rays
-    t = np.where(rays > 0, t_hi, np.where(rays < 0, t_lo, np.inf))
-    return t.min(axis=1)
 
 
 def _intersect_sphere(origin, rays, centre, radius):
@@ -76,7 +67,7 @@ def _texture(points, scene: Scene):
 
 def _hit_distance(scene: Scene, origin, rays):
     """Distance along rays (N, 3) from ``origin`` to the first surface."""
-    t = _intersect_box(origin, rays, scene.lo, scene.hi)
+    t = cast_box(origin, rays, scene.lo, scene.hi)[0]
     for centre, radius in scene.spheres:
         t = np.minimum(t, _intersect_sphere(origin, rays, centre, radius))
     return t

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from box_caster import cast_box
 from omnivo.geometry.erp import ray_grid
 from omnivo.geometry.normals import cam_to_heading_aligned_map
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
@@ -27,14 +28,8 @@ def box_room(height: int, width: int, rng: np.random.Generator, fov_deg=None):
     rays = ray_grid(height, width, fov_deg)
     half = rng.uniform(1.5, 3.0, size=3)
     centre = rng.uniform(-0.5, 0.5, size=3) * half
-    with np.errstate(divide="ignore"):
-        t_axis = (np.sign(rays) * half - centre) / rays  # distance to the wall each axis points at
-    t_axis[~np.isfinite(t_axis) | (t_axis <= 0)] = np.inf
-    axis = np.argmin(t_axis, axis=-1)
-    t = np.take_along_axis(t_axis, axis[..., None], -1)[..., 0]
-    sign = np.sign(np.take_along_axis(rays, axis[..., None], -1)[..., 0])
-    normals = np.zeros_like(rays)
-    np.put_along_axis(normals, axis[..., None], -sign[..., None], -1)
+    t, axis, normals = cast_box(centre, rays, -half, half)
+    sign = -np.take_along_axis(normals, axis[..., None], -1)[..., 0]   # the ray's direction on that axis
     points = centre + rays * t[..., None]
     checker = (np.floor(points / CHECKER_M).sum(-1) % 2) * 0.5 + 0.5
     wall = axis * 2 + (sign > 0)

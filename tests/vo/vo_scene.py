@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from box_caster import cast_box
 from omnivo.geometry.erp import ray_grid
 
 WAVES = 24
@@ -27,10 +28,7 @@ class BoxRoom:
 
     def intersect(self, origin, rays_world):
         """origin (3,) inside the room, rays (…, 3) unit → distances (…)."""
-        with np.errstate(divide="ignore"):
-            t = np.where(rays_world > 0, (self.half - origin) / rays_world,
-                         np.where(rays_world < 0, (-self.half - origin) / rays_world, np.inf))
-        return t.min(axis=-1)
+        return cast_box(origin, rays_world, -self.half, self.half)[0]
 
     def texture(self, points):
         s = np.sin(points @ self.k.T + self.phase) @ self.amp
