@@ -59,6 +59,7 @@ def demo_run(tiny_sequence, tmp_path_factory):
     return status, out, rrd, stdout.getvalue()
 
 
+@pytest.mark.slow  # end to end: omnivo demo
 class TestDemoRun:
     def test_status_and_run_outputs(self, demo_run):
         status, out, _, _ = demo_run
@@ -108,6 +109,7 @@ class TestDemoRun:
         assert any(s.shape == optimised.shape and np.allclose(s, optimised, atol=1e-6) for s in last)
 
 
+@pytest.mark.slow  # end to end: the demo without ground truth
 def test_no_ground_truth_no_report(tiny_sequence, tmp_path):
     """Without groundtruth.tum: the run outputs and a line saying why there is no evaluation."""
     seq = tmp_path / "nogt"

@@ -114,6 +114,7 @@ class TestEvalNormals:
         assert "000000/normals.npy: missing" in capsys.readouterr().err
 
 
+@pytest.mark.slow  # end to end: omnivo train
 class TestTrainCommand:
     def test_train_then_use_the_weights(self, tmp_path, capsys):
         write_box_pairs(tmp_path / "train", 4, H, W, seed=1)

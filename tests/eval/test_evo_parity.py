@@ -22,6 +22,8 @@ import pytest
 from eval_synthetic import FR1_EST, FR1_GT
 from omnivo.eval.files import evaluate_files
 
+pytestmark = pytest.mark.slow  # end to end: runs the evo command-line tools (skipped by `pytest -m "not slow"`)
+
 EVO_BIN = Path(sys.executable).parent
 EVO_TIMEOUT_S = 120
 REL_TOL = 1e-6

@@ -52,6 +52,7 @@ class TestSquaredAngularLoss:
             squared_angular_loss(p, g, valid).item(), rel=1e-5)
 
 
+@pytest.mark.slow  # a training loop
 def test_overfits_a_fixed_batch():
     """Two regions (red: facing wall, blue: floor): the loss falls fast on one fixed batch."""
     torch.manual_seed(0)

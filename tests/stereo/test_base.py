@@ -121,9 +121,12 @@ CONTRACT_MEDIAN_ERROR_PX = {"hos": 2.0}
 
 IMAGE_BACKENDS = [name for name in stereo.available() if not hasattr(stereo.backend_class(name), "from_frame")]
 """The backends that match image pairs: not the frame oracles (``from_frame``: ``gt``, test_gt_depth.py)."""
+SLOW_BACKENDS = {"hos"}
+"""Backends whose contract tests run a network at full size (about 35 s on 2 cores): marked slow."""
 
 
-@pytest.mark.parametrize("name", IMAGE_BACKENDS)
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_BACKENDS else n
+                                  for n in IMAGE_BACKENDS])
 class TestContract:
     """Shapes, dtypes, units and invalid marking of every registered backend."""
 

@@ -27,6 +27,7 @@ def folder(tmp_path_factory):
 
 
 class TestGeneratePairs:
+    @pytest.mark.slow  # renders the folder again with several worker processes
     def test_same_seed_identical_files_any_worker_count(self, folder, tmp_path):
         generate_pairs(tmp_path / "b", CFG, workers=2)
         assert _files(folder) == _files(tmp_path / "b")

@@ -7,6 +7,8 @@ from box_room import write_box_pairs
 from omnivo.nets.normal import NormalEstimator, normal_config
 from omnivo.nets.normal.inference import save_normal_estimator
 
+pytestmark = pytest.mark.slow  # end to end: the ablation tool trains (skipped by `pytest -m "not slow"`)
+
 H, W = 32, 64
 MICRO = {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "cross": {"heads": 2},
          "decoder": {"level_channels": [8, 16], "scales": [4.0, 2.0], "fusion_channels": 8},

@@ -14,6 +14,8 @@ from omnivo.nets.normal.inference import load_normal_estimator
 from omnivo.train.config import run_config
 from omnivo.train.trainer import train
 
+pytestmark = pytest.mark.slow  # end to end: training runs (skipped by `pytest -m "not slow"`)
+
 H, W = 32, 64
 STEPS = 4
 MICRO = {"vit": {"dim": 32, "depth": 2, "heads": 2, "feature_blocks": [0, 1]}, "cross": {"heads": 2},

@@ -5,11 +5,13 @@ import pytest
 
 from omnivo.geometry.poses import invert, relative, rotation_angle
 from omnivo.io.calib import Calib
-from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
 from omnivo.stereo.gt_depth import GroundTruthDepth
+from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
 from omnivo.vo.odometry import STATUS_INIT, STATUS_LOST, STATUS_TRACKED, Odometry
 
 from vo_scene import BoxRoom, render_frames, smooth_trajectory
+
+pytestmark = pytest.mark.slow  # end to end: the tracker on rendered sequences (skipped by `pytest -m "not slow"`)
 
 H, W, N = 128, 256, 30
 BLACK = (12, 13, 14)

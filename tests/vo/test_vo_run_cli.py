@@ -10,6 +10,8 @@ from omnivo.io.trajectory import read_tum
 
 from vo_scene import BoxRoom, smooth_trajectory, write_sequence
 
+pytestmark = pytest.mark.slow  # end to end: omnivo run on a rendered sequence (skipped by `pytest -m "not slow"`)
+
 FRAMES = 10
 
 
