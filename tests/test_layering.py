@@ -63,14 +63,16 @@ def _module_level(body: list[ast.stmt]):
             yield from _module_level([stmt for block in blocks for stmt in block])
 
 
-def module_imports(root: Path = ROOT) -> dict[str, set[str]]:
+def module_imports(root: Path = ROOT, deferred: bool = False) -> dict[str, set[str]]:
     """{module: the modules of ``root``'s package it imports at module level}, e.g. ``from .base import x``
-    → ``….base``; ``from . import m`` → ``….m`` when that is a module, else the package."""
+    → ``….base``; ``from . import m`` → ``….m`` when that is a module, else the package.  ``deferred``:
+    also the imports inside functions and under ``if TYPE_CHECKING:``."""
     paths = {_module_name(p, root): p for p in root.rglob("*.py")}
     edges: dict[str, set[str]] = {name: set() for name in paths}
     for name, path in paths.items():
         package = name.split(".") if path.stem == "__init__" else name.split(".")[:-1]
-        for node in _module_level(ast.parse(path.read_text(encoding="utf-8")).body):
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree) if deferred else _module_level(tree.body):
             for target in _imported_modules(node, package):
                 names = [a.name for a in node.names] if isinstance(node, ast.ImportFrom) else []
                 for sub in [f"{target}.{n}" for n in names if f"{target}.{n}" in paths] or [target]:
@@ -135,6 +137,11 @@ class TestLayering:
     def test_no_circle_of_module_level_imports(self):
         assert import_cycles(module_imports()) == []
 
+    def test_no_circle_through_deferred_imports_either(self):
+        """A circle closed by an import inside a function (synth.scenes ↔ its layout builders, once)
+        works at run time but is still a circle."""
+        assert import_cycles(module_imports(deferred=True)) == []
+
     def test_the_circle_finder_sees_a_circle_inside_a_package(self, tmp_path):
         pkg = tmp_path / "p"
         (pkg / "sub").mkdir(parents=True)
@@ -147,3 +154,6 @@ class TestLayering:
         assert edges == {"p": set(), "p.sub": {"p.sub.a"}, "p.sub.a": {"p.sub.b"}, "p.sub.b": {"p.sub.a"},
                          "p.sub.c": set()}
         assert import_cycles(edges) == [["p.sub.a", "p.sub.b"]]
+        deferred = module_imports(pkg, deferred=True)
+        assert deferred["p.sub.a"] == {"p.sub.b", "p.sub.c"} and deferred["p.sub.c"] == {"p.sub.a"}
+        assert import_cycles(deferred) == [["p.sub.a", "p.sub.b", "p.sub.c"]]
