@@ -26,6 +26,11 @@ Edge policy (``H, W ≥ 2``):
   reads pixel (0, 0): mask its result with ``inside``;
 - ``outside="clamp"``: a finite position is first clamped into the ranges (cubemap faces: a match
   just off its face reads the border); only a non-finite one is outside.
+
+Whole images warped through fixed lookup maps (ERP → cubemap faces, rectification) are
+:class:`omnivo.geometry.resample.ErpSampler`'s job instead: one ``cv2.remap`` of an image padded
+across the seam and over the poles, in OpenCV's 1/32-pixel fixed point — fast for millions of
+pixels, not for a few thousand float64 samples.
 """
 
 from __future__ import annotations

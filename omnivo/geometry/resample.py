@@ -11,7 +11,8 @@ sphere really has there:
 
 Bilinear (or bicubic) sampling of the padded image is then correct across the seam and the
 poles.  Sample positions outside a partial field of view give 0 and are flagged invalid.
-Index coordinates follow ``erp.py`` (integer = pixel centre), as ``cv2.remap`` expects.
+Index coordinates follow ``erp.py`` (integer = pixel centre), as ``cv2.remap`` expects.  Float64
+point samples at arbitrary positions (keypoints, rays, warped pixels) are :mod:`omnivo.geometry.bilinear`.
 """
 
 from __future__ import annotations
