@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M, format_lengths
 from omnivo.eval.trajectory import ALIGN_METHODS, DEFAULT_DELTA, DEFAULT_MAX_DIFF, DELTA_UNITS
-from omnivo.io.trajectory_files import AUTO, FORMATS
+from omnivo.io.trajectory import AUTO, FORMATS
 from omnivo.viz.plots import DEFAULT_VERTICAL, VERTICALS
 
 

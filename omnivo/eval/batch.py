@@ -21,7 +21,7 @@ from omnivo.errors import ConfigError, InputError, OmnivoError
 from omnivo.eval.files import evaluate_files
 from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M
 from omnivo.eval.trajectory import DEFAULT_DELTA, DEFAULT_MAX_DIFF
-from omnivo.io.trajectory_files import AUTO
+from omnivo.io.trajectory import AUTO
 
 DEFAULT_EST_NAME = "trajectory.tum"
 DEFAULT_GT_NAME = "groundtruth.tum"

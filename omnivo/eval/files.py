@@ -6,7 +6,7 @@ from pathlib import Path
 
 from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M
 from omnivo.eval.trajectory import DEFAULT_DELTA, DEFAULT_MAX_DIFF, TrajectoryMetrics, evaluate
-from omnivo.io.trajectory_files import AUTO, load_trajectory
+from omnivo.io.trajectory import AUTO, load_trajectory
 
 
 def evaluate_files(

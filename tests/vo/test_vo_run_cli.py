@@ -10,6 +10,8 @@ from omnivo.io.trajectory import read_tum
 
 from vo_scene import BoxRoom, smooth_trajectory, write_sequence
 
+pytestmark = pytest.mark.slow  # end to end: omnivo run on a rendered sequence (skipped by `pytest -m "not slow"`)
+
 FRAMES = 10
 
 
@@ -126,7 +128,7 @@ class TestPrefetch:
     @pytest.mark.parametrize("overlap", [True, False])  # stereo in its own thread, or between the reads
     def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
                                                                    monkeypatch):
-        from omnivo.vo.gt_depth import GroundTruthDepth
+        from omnivo.stereo.gt_depth import GroundTruthDepth
         from omnivo.vo.run import run_sequence
         from omnivo.vo.stream import READ_AHEAD
 

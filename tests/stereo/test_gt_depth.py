@@ -2,12 +2,13 @@ import numpy as np
 import pytest
 
 import omnivo.stereo
-import omnivo.vo  # noqa: F401  (registers 'gt')
 from omnivo.errors import InputError, SequenceError
 from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 from omnivo.io.calib import Calib
 from omnivo.io.sequence import Frame
-from omnivo.vo.gt_depth import GroundTruthDepth, stereo_for_frame
+from omnivo.geometry.rig import Rig
+from omnivo.stereo import frame_stereo
+from omnivo.stereo.gt_depth import GroundTruthDepth
 
 
 def frame(depth):
@@ -21,7 +22,7 @@ class TestGroundTruthDepth:
         assert isinstance(matcher, GroundTruthDepth) and "gt" in omnivo.stereo.available()
         depth = np.full((32, 64), 3.0, np.float32)
         depth[5, 7] = 0.0
-        res = stereo_for_frame(matcher, frame(depth), Calib(baseline=0.2))
+        res = frame_stereo(matcher, frame(depth), Rig(32, 64, 0.2))
         assert res.valid.sum() == depth.size - 1 and not res.valid[5, 7]
         np.testing.assert_allclose(res.depth[res.valid], 3.0)
         np.testing.assert_allclose(disparity_px_to_depth(res.disparity, 0.2)[res.valid], 3.0, rtol=1e-4)
