@@ -20,8 +20,11 @@ if TYPE_CHECKING:
     from omnivo.viz.rerun_view import RerunLogger
 
 RERUN_HELP = (
-    "live view in rerun: 'spawn' (native viewer), 'serve' or 'serve:PORT' (web viewer, "
-    "keeps serving after the run until Ctrl-C) or 'save:PATH.rrd' (open later with `rerun PATH.rrd`)"
+    "live view in rerun: 'spawn' (native viewer), 'serve' (web viewer on http://localhost:9090, "
+    "gRPC stream on port 9876, both on 127.0.0.1 only; keeps serving after the run until Ctrl-C), "
+    "'serve:WEB_PORT' or 'serve:WEB_PORT,GRPC_PORT' (other ports), 'serve:HOST:WEB_PORT[,GRPC_PORT]' "
+    "(listen on HOST, e.g. 0.0.0.0 = every network interface: other machines can then watch) "
+    "or 'save:PATH.rrd' (open later with `rerun PATH.rrd`)"
 )
 
 

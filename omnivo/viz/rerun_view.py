@@ -9,9 +9,10 @@ and sends a blueprint so the viewer opens on a useful layout::
     logger.log_final(run_result, mesh="map_mesh.ply")
     logger.close()
 
-Modes: ``spawn`` starts the native viewer and streams to it; ``serve`` hosts a gRPC server and the
-web viewer (``serve:PORT`` picks the gRPC port, the web viewer uses :data:`WEB_PORT`);
-``save:PATH.rrd`` writes a file that ``rerun PATH.rrd`` opens later.
+Modes: ``spawn`` starts the native viewer and streams to it; ``serve`` streams to rerun's gRPC server
+and web viewer (:mod:`omnivo.viz.rerun_server`: on 127.0.0.1, ports 9090 and 9876, unless
+``serve:[HOST:]WEB_PORT[,GRPC_PORT]`` says otherwise); ``save:PATH.rrd`` writes a file that
+``rerun PATH.rrd`` opens later.
 
 Entities (all 3D ones under ``world``, the first camera frame: x right, y down, z forward)::
 
@@ -40,10 +41,8 @@ from __future__ import annotations
 
 import dataclasses
 import shutil
-import socket
 import sys
 import time
-import urllib.parse
 import uuid
 import warnings
 from dataclasses import dataclass
@@ -56,16 +55,14 @@ import numpy as np
 from omnivo.errors import InputError
 from omnivo.geometry.poses import transform_points
 from omnivo.viz import colormaps
+from omnivo.viz.rerun_server import SERVE_SYNTAX, RerunServer, ServeAddress, parse_serve
 
-MODE_HELP = "spawn | serve[:PORT] | save:PATH.rrd"
+MODE_HELP = f"spawn | {SERVE_SYNTAX} | save:PATH.rrd"
 RRD_SUFFIX = ".rrd"
-WEB_PORT = 9090
-"""Port of the web viewer in ``serve`` mode."""
-DEFAULT_GRPC_PORT = 9876
-"""rerun's default gRPC port (``serve`` without a port)."""
 VIEWER_EXECUTABLE = "rerun"
 SERVE_POLL_S = 0.5
-"""Sleep between checks for Ctrl-C while ``close()`` keeps a ``serve`` recording available."""
+"""Sleep between checks for Ctrl-C (and for the server stopping) while ``close()`` keeps a ``serve``
+recording available."""
 
 FRAME_TIMELINE = "frame"
 TIME_TIMELINE = "time"
@@ -126,25 +123,26 @@ class RerunConfig:
 
 @dataclass(frozen=True)
 class RerunMode:
-    """A parsed ``mode`` string: kind ``spawn``, ``serve`` or ``save``; the .rrd path (save) or gRPC port (serve)."""
+    """A parsed ``mode`` string: kind ``spawn``, ``serve`` or ``save``; the .rrd path (save) or where to
+    listen (serve)."""
 
     kind: str
     path: Path | None = None
-    port: int | None = None
+    serve: ServeAddress | None = None
 
 
 def parse_mode(mode: str) -> RerunMode:
-    """``spawn`` | ``serve`` | ``serve:PORT`` | ``save:PATH.rrd`` → :class:`RerunMode` (InputError otherwise)."""
+    """``spawn`` | ``serve[:[HOST:]WEB_PORT[,GRPC_PORT]]`` | ``save:PATH.rrd`` → :class:`RerunMode`
+    (InputError otherwise)."""
     kind, _, arg = str(mode).partition(":")
     problem = None
     if kind == "spawn" and not arg:
         return RerunMode("spawn")
     if kind == "serve":
-        if not arg:
-            return RerunMode("serve")
-        if arg.isdigit():
-            return RerunMode("serve", port=int(arg))
-        problem = f"the port {arg!r} is not a number"
+        try:
+            return RerunMode("serve", serve=parse_serve(arg))
+        except ValueError as e:
+            problem = str(e)
     elif kind == "save":
         if arg.endswith(RRD_SUFFIX) and len(arg) > len(RRD_SUFFIX):
             return RerunMode("save", path=Path(arg))
@@ -300,6 +298,7 @@ class RerunLogger:
         self.hold_serve = hold_serve
         self.ground_truth = None if ground_truth is None else np.asarray(ground_truth, dtype=np.float64)
         self.viewer_url: str | None = None
+        self.server: RerunServer | None = None
         self.rec = rr.RecordingStream(self.config.application_id, recording_id=uuid.uuid4())
         self._open_sink(make_blueprint())
         self._log_static()
@@ -320,13 +319,14 @@ class RerunLogger:
         elif mode.kind == "spawn":
             self._rr.spawn(executable_path=_viewer_executable(), recording=rec, default_blueprint=blueprint)
         else:
-            port = mode.port or DEFAULT_GRPC_PORT
-            _check_port_free(port, "the gRPC port", "stop it, or pick another port with serve:PORT")
-            _check_port_free(WEB_PORT, "the web viewer port", "stop it, or use save:PATH.rrd")
-            grpc_url = rec.serve_grpc(grpc_port=port, default_blueprint=blueprint)
-            self._rr.serve_web_viewer(web_port=WEB_PORT, open_browser=False, connect_to=grpc_url)
-            self.viewer_url = f"http://localhost:{WEB_PORT}/?url={urllib.parse.quote(grpc_url, safe='')}"
-            print(f"rerun: web viewer at {self.viewer_url}  (native viewer: rerun {grpc_url})")
+            address = mode.serve
+            warning = address.exposure_warning()
+            if warning:
+                print(warning, file=sys.stderr)
+            self.server = RerunServer(address, _server_executable())
+            rec.connect_grpc(address.grpc_url, default_blueprint=blueprint)
+            self.viewer_url = address.viewer_url
+            print(f"rerun: web viewer at {self.viewer_url}  (native viewer: rerun {address.grpc_url})")
 
     def _log_static(self) -> None:
         rr, rec, cfg = self._rr, self.rec, self.config
@@ -480,7 +480,8 @@ class RerunLogger:
 
     def close(self) -> None:
         """Flush and close the sink (a ``save`` file is complete afterwards). With ``hold_serve``,
-        a ``serve`` recording stays available until Ctrl-C."""
+        a ``serve`` recording stays available until Ctrl-C (or until its server stops); then the
+        server stops and its ports are free again."""
         if self._closed:
             return
         self._closed = True
@@ -488,14 +489,16 @@ class RerunLogger:
             self.rec.flush()
         except RuntimeError as e:  # e.g. a spawned viewer that could not start (no display)
             warnings.warn(f"rerun: the viewer did not receive all data: {e}", RuntimeWarning, stacklevel=2)
-        if self.mode.kind == "serve" and self.hold_serve:
+        if self.server is not None and self.hold_serve:
             print(f"rerun: still serving at {self.viewer_url}; press Ctrl-C to stop")
             try:
-                while True:
+                while self.server.running():
                     time.sleep(SERVE_POLL_S)
             except KeyboardInterrupt:
                 pass
         self.rec.disconnect()
+        if self.server is not None:
+            self.server.stop()
 
     def __enter__(self) -> "RerunLogger":
         return self
@@ -504,31 +507,31 @@ class RerunLogger:
         self.close()
 
 
-def _check_port_free(port: int, what: str, hint: str) -> None:
-    """InputError naming ``--rerun serve`` when ``port`` cannot be bound (rerun would only log it)."""
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            probe.bind(("0.0.0.0", port))
-        except OSError as e:
-            raise InputError(f"--rerun serve: {what} {port} is not free ({e.strerror}); another viewer or server "
-                             f"may be running: {hint}") from None
+def _bundled_executable() -> str | None:
+    """The rerun binary of the ``rerun_cli`` package (the SDK's own version), or None."""
+    try:
+        import rerun_cli
+    except ImportError:
+        return None
+    bundled = Path(rerun_cli.__file__).with_name(VIEWER_EXECUTABLE)
+    return str(bundled) if bundled.is_file() else None
 
 
 def _viewer_executable() -> str:
     """Path of the rerun viewer: on PATH, next to this Python (an inactive venv), or in ``rerun_cli``."""
     found = shutil.which(VIEWER_EXECUTABLE) or shutil.which(VIEWER_EXECUTABLE, path=str(Path(sys.executable).parent))
-    if found:
-        return found
-    try:
-        import rerun_cli
-    except ImportError:
-        rerun_cli = None
-    bundled = None if rerun_cli is None else Path(rerun_cli.__file__).with_name(VIEWER_EXECUTABLE)
-    if bundled is not None and bundled.is_file():
-        return str(bundled)
-    raise InputError(f"--rerun spawn: the '{VIEWER_EXECUTABLE}' viewer was not found (pip install rerun-sdk); "
-                     f"use --rerun save:PATH.rrd or --rerun serve instead")
+    return found or _bundled_executable() or _no_viewer("spawn")
+
+
+def _server_executable() -> str:
+    """The rerun binary for ``serve``: the bundled one (the ``rerun`` on a venv's PATH is a Python
+    launcher around it, which SIGTERM would not stop), else the one on PATH."""
+    return _bundled_executable() or shutil.which(VIEWER_EXECUTABLE) or _no_viewer("serve")
+
+
+def _no_viewer(kind: str):
+    raise InputError(f"--rerun {kind}: the '{VIEWER_EXECUTABLE}' viewer was not found (pip install rerun-sdk); "
+                     f"use --rerun save:PATH.rrd instead")
 
 
 def _final_poses(run_result: Any) -> np.ndarray | None:

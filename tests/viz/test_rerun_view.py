@@ -125,14 +125,16 @@ def recording(tmp_path_factory):
 class TestParseMode:
     @pytest.mark.parametrize("mode, expected", [
         ("spawn", rv.RerunMode("spawn")),
-        ("serve", rv.RerunMode("serve")),
-        ("serve:9877", rv.RerunMode("serve", port=9877)),
+        ("serve", rv.RerunMode("serve", serve=rv.ServeAddress("127.0.0.1", 9090, 9876))),
+        ("serve:9877", rv.RerunMode("serve", serve=rv.ServeAddress("127.0.0.1", 9877, 9876))),
+        ("serve:0.0.0.0:9000,9001", rv.RerunMode("serve", serve=rv.ServeAddress("0.0.0.0", 9000, 9001))),
         ("save:out/run.rrd", rv.RerunMode("save", path=rv.Path("out/run.rrd"))),
     ])
     def test_valid(self, mode, expected):
         assert rv.parse_mode(mode) == expected
 
-    @pytest.mark.parametrize("mode", ["", "save", "save:", "save:run.txt", "save:.rrd", "serve:http", "spawn:1", "web"])
+    @pytest.mark.parametrize("mode", ["", "save", "save:", "save:run.txt", "save:.rrd", "serve:http", "serve:9090,9090",
+                                      "serve:9876", "spawn:1", "web"])
     def test_invalid_names_argument(self, mode):
         with pytest.raises(InputError, match="--rerun"):
             rv.parse_mode(mode)
@@ -260,11 +262,11 @@ class TestLogger:
 
     def test_serve_on_a_busy_port(self):
         with socket.socket() as busy:
-            busy.bind(("0.0.0.0", 0))
+            busy.bind(("127.0.0.1", 0))
             busy.listen()
             port = busy.getsockname()[1]
-            with pytest.raises(InputError, match=f"--rerun serve: the gRPC port {port} is not free"):
-                rv.RerunLogger(f"serve:{port}")
+            with pytest.raises(InputError, match=f"--rerun serve: the web viewer port {port} is not free"):
+                rv.RerunLogger(f"serve:{port},{port ^ 1}")
 
     def test_unknown_frame_type(self, tmp_path):
         with rv.RerunLogger(f"save:{tmp_path / 'u.rrd'}") as logger:
