@@ -9,7 +9,8 @@ export OMP_WAIT_POLICY ?= PASSIVE
 setup:
 	tools/setup_env.sh
 
-test: setup
+test:
+	tools/setup_env.sh --test
 	$(VENV_BIN)/python -m pytest
 
 demo: setup

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Set up .venv for omnivo on a fresh machine; a no-op (< 1 s) when nothing changed.
 #
+#   tools/setup_env.sh          what `make demo` needs
+#   tools/setup_env.sh --test   also Chromium, for the real-browser test of `--rerun serve` (`make test`)
+#
 #   OMNIVO_TORCH_SPEC  pip arguments for torch (default "torch==2.13.0"), installed before
 #                      everything else, e.g. "torch==2.13.0 --index-url <a CUDA wheel index>".
 #   PYTHON             interpreter for a new .venv (default python3, needs >= 3.10).
@@ -15,13 +18,38 @@ TORCH_SPEC="${OMNIVO_TORCH_SPEC:-torch==2.13.0}"
 PYTHON="${PYTHON:-python3}"
 STAMP="$VENV/.omnivo-setup-stamp"
 want="$( { cat pyproject.toml; printf '%s\n' "$TORCH_SPEC"; } | sha256sum | cut -d' ' -f1)"
+for_tests=0
+case "${1:-}" in
+    "") ;;
+    --test) for_tests=1 ;;
+    *) echo "setup: error: unknown option $1 (expected nothing or --test)" >&2; exit 1 ;;
+esac
+
+die() { echo "setup: error: $*" >&2; exit 1; }
+
+# apt_install PACKAGE: as root, with the package lists fetched first where they are missing or stale.
+apt_install() {
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get install -y "$1" || { apt-get update && apt-get install -y "$1"; }
+}
+
+# Chromium (Debian's package) opens the web viewer in tests/viz/test_rerun_server.py; checked before
+# the stamp, so that a machine whose .venv is up to date still gets it.
+if [[ "$for_tests" == 1 ]] && ! command -v chromium >/dev/null; then
+    if [[ "$(id -u)" == 0 ]]; then
+        echo "setup: installing chromium (the real-browser test of --rerun serve)"
+        apt_install chromium || echo "setup: warning: chromium could not be installed, so the real-browser" \
+                                     "test will be skipped" >&2
+    else
+        echo "setup: chromium is missing, so the real-browser test will be skipped; install it with" \
+             "'sudo apt-get install chromium'" >&2
+    fi
+fi
 
 if [[ -x "$VENV/bin/python" && -f "$STAMP" && "$(cat "$STAMP")" == "$want" ]]; then
     echo "setup: .venv is up to date"
     exit 0
 fi
-
-die() { echo "setup: error: $*" >&2; exit 1; }
 
 # libusb-1.0 is needed by open3d at import time.
 ldconfig_bin="$(command -v ldconfig || echo /sbin/ldconfig)"
@@ -29,8 +57,7 @@ ldconfig_bin="$(command -v ldconfig || echo /sbin/ldconfig)"
 if ! grep -q libusb-1.0 <<<"$("$ldconfig_bin" -p 2>/dev/null || true)"; then
     if [[ "$(id -u)" == 0 ]]; then
         echo "setup: installing libusb-1.0-0 (needed by open3d)"
-        export DEBIAN_FRONTEND=noninteractive
-        apt-get install -y libusb-1.0-0 || { apt-get update && apt-get install -y libusb-1.0-0; }
+        apt_install libusb-1.0-0
     else
         die "libusb-1.0 is missing (open3d needs it); install it, e.g. 'sudo apt-get install libusb-1.0-0', and rerun"
     fi
