@@ -85,11 +85,22 @@ class ServeAddress:
 
     @property
     def viewer_url(self) -> str:
-        """The web viewer's URL, with the gRPC stream it opens: on ``localhost`` for a loopback or
-        every-interface bind (the origin rerun's gRPC server accepts by default)."""
-        host = "localhost" if ipaddress.ip_address(self.connect_host).is_loopback else _url_host(self.host)
+        """The web viewer's URL, with the gRPC stream it opens: on ``localhost`` where that reaches the
+        server (127.0.0.1, ::1, every interface), else on the host."""
+        connect = ipaddress.ip_address(self.connect_host)
+        host = "localhost" if connect in LOOPBACK.values() else _url_host(str(connect))
         grpc = _grpc_url(host, self.grpc_port)
         return f"http://{host}:{self.web_port}/?url={urllib.parse.quote(grpc, safe='')}"
+
+    @property
+    def cors_origin(self) -> str | None:
+        """The origin of the web viewer's page where rerun's gRPC server would refuse it (it accepts
+        localhost by default): the host's, or any host on the web port for an every-interface bind
+        (a browser on another machine opens the page on this machine's address)."""
+        if self._ip.is_unspecified:
+            return f"http://*:{self.web_port}"
+        host = urllib.parse.urlsplit(self.viewer_url).hostname
+        return None if host == "localhost" else f"http://{_url_host(host)}:{self.web_port}"
 
     def exposure_warning(self) -> str | None:
         """The line that says what other machines can reach (None for a loopback address)."""
@@ -156,6 +167,8 @@ class RerunServer:
         self._log = tempfile.TemporaryFile()
         command = [executable, "--serve-web", "--bind", address.host, "--port", str(address.grpc_port),
                    "--web-viewer-port", str(address.web_port)]
+        if address.cors_origin:
+            command += ["--cors-allow-origin", address.cors_origin]
         self._process = subprocess.Popen([sys.executable, "-c", WATCHDOG, *command], stdin=subprocess.PIPE,
                                          stdout=self._log, stderr=subprocess.STDOUT, start_new_session=True)
         self.stop = weakref.finalize(self, _stop, self._process, self._log)

@@ -105,6 +105,13 @@ class TestAddress:
         assert address.viewer_url == "http://192.168.1.5:9000/?url=rerun%2Bhttp%3A%2F%2F192.168.1.5%3A9001%2Fproxy"
         assert "listen on 192.168.1.5:" in address.exposure_warning()
 
+    @pytest.mark.parametrize("host, origin", [
+        ("127.0.0.1", None), ("::1", None), ("127.0.0.2", "http://127.0.0.2:9000"),
+        ("192.168.1.5", "http://192.168.1.5:9000"), ("0.0.0.0", "http://*:9000"), ("::", "http://*:9000"),
+    ])
+    def test_cors_origin_beyond_localhost(self, host, origin):
+        assert rs.ServeAddress(host, 9000, 9001).cors_origin == origin
+
     def test_ipv6_in_brackets(self):
         assert rs.ServeAddress("::", 9000, 9001).grpc_url == "rerun+http://[::1]:9001/proxy"
         assert rs.ServeAddress("::1").exposure_warning() is None
@@ -174,9 +181,10 @@ LOAD_TIMEOUT_S = 60.0
 STOP_TIMEOUT_S = 30.0
 CDP_TIMEOUT_S = 30.0
 COLOURED_MIN = 0.03
-"""Share of strongly coloured pixels that shows the recording.  Measured at 1280 × 800: rerun's
-Welcome page 0.5 %, its loading screen 0 %, the page with the recording but no image decoded yet
-0.7 %, the loaded recording (colour maps, camera images, map) 10.7 %."""
+"""Share of strongly coloured pixels that shows the recording.  Measured: rerun's Welcome page 0.5 %
+(also what a page refused by the gRPC server's CORS check shows), its loading screen 0 %, the page
+with the recording but no image decoded yet 0.7 %, the loaded 3-frame recording without the map
+6.1 % in this window (6.5 % at 1280 × 800), with the map 10.7 % (1280 × 800)."""
 SETTLED_CHANGE = 0.002
 """Two screenshots whose coloured shares differ by less than this show a settled page."""
 SATURATION_MIN, VALUE_MIN = 80, 60
