@@ -99,7 +99,7 @@ def run_demo(
 ) -> DemoResult:
     """Run the odometry on ``sequence`` (default: the bundled sample) into ``out`` and evaluate it.
 
-    rerun: a ``--rerun`` mode (``spawn``, ``serve[:PORT]``, ``save:PATH.rrd``) or None.
+    rerun: a ``--rerun`` mode (``spawn``, ``serve[:[HOST:]WEB_PORT[,GRPC_PORT]]``, ``save:PATH.rrd``) or None.
     max_frames: only the first N frames.
     """
     from omnivo.io.sequence import open_sequence

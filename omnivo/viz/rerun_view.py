@@ -276,9 +276,9 @@ def _subsample(count: int, limit: int) -> np.ndarray:
 class RerunLogger:
     """Logs an odometry run to rerun; see the module docstring for modes, entities and timelines.
 
-    mode: ``spawn`` | ``serve[:PORT]`` | ``save:PATH.rrd``.  ground_truth: (N, 4, 4) T_world_cam
-    of frame index 0 … N−1 in any world (a sequence's ``gt_poses``), drawn next to the estimate
-    for frames whose result carries none.  hold_serve: in ``serve`` mode, ``close()`` keeps
+    mode: ``spawn`` | ``serve[:[HOST:]WEB_PORT[,GRPC_PORT]]`` | ``save:PATH.rrd``.  ground_truth:
+    (N, 4, 4) T_world_cam of frame index 0 … N−1 in any world (a sequence's ``gt_poses``), drawn
+    next to the estimate for frames whose result carries none.  hold_serve: in ``serve`` mode, ``close()`` keeps
     serving until Ctrl-C (what a command line wants; a library caller usually does not).
     """
 
