@@ -64,19 +64,25 @@ class ServeAddress:
     grpc_port: int = DEFAULT_GRPC_PORT
 
     @property
-    def _ip(self):
+    def ip(self) -> ipaddress.IPv4Address | ipaddress.IPv6Address:
         return ipaddress.ip_address(self.host)
 
     @property
     def exposed(self) -> bool:
         """True when other machines can connect (the host is not a loopback address)."""
-        return not self._ip.is_loopback
+        return not self.ip.is_loopback
 
     @property
     def connect_host(self) -> str:
         """The IP this machine connects to: the host, or the loopback IP for an every-interface bind."""
-        ip = self._ip
-        return str(LOOPBACK[ip.version] if ip.is_unspecified else ip)
+        return str(LOOPBACK[self.ip.version] if self.ip.is_unspecified else self.ip)
+
+    @property
+    def _browser_host(self) -> str:
+        """The host of the viewer's URL: ``localhost`` where that reaches the server (127.0.0.1, ::1,
+        every interface), else the host's IP."""
+        connect = ipaddress.ip_address(self.connect_host)
+        return "localhost" if connect in LOOPBACK.values() else _url_host(str(connect))
 
     @property
     def grpc_url(self) -> str:
@@ -85,28 +91,26 @@ class ServeAddress:
 
     @property
     def viewer_url(self) -> str:
-        """The web viewer's URL, with the gRPC stream it opens: on ``localhost`` where that reaches the
-        server (127.0.0.1, ::1, every interface), else on the host."""
-        connect = ipaddress.ip_address(self.connect_host)
-        host = "localhost" if connect in LOOPBACK.values() else _url_host(str(connect))
-        grpc = _grpc_url(host, self.grpc_port)
-        return f"http://{host}:{self.web_port}/?url={urllib.parse.quote(grpc, safe='')}"
+        """The web viewer's URL, with the gRPC stream it opens."""
+        host = self._browser_host
+        grpc = urllib.parse.quote(_grpc_url(host, self.grpc_port), safe="")
+        return f"http://{host}:{self.web_port}/?url={grpc}"
 
     @property
     def cors_origin(self) -> str | None:
-        """The origin of the web viewer's page where rerun's gRPC server would refuse it (it accepts
-        localhost by default): the host's, or any host on the web port for an every-interface bind
+        """The origin of the viewer's page where rerun's gRPC server would refuse it (it accepts
+        localhost by default): the page's, or any host on the web port for an every-interface bind
         (a browser on another machine opens the page on this machine's address)."""
-        if self._ip.is_unspecified:
+        if self.ip.is_unspecified:
             return f"http://*:{self.web_port}"
-        host = urllib.parse.urlsplit(self.viewer_url).hostname
-        return None if host == "localhost" else f"http://{_url_host(host)}:{self.web_port}"
+        host = self._browser_host
+        return None if host == "localhost" else f"http://{host}:{self.web_port}"
 
     def exposure_warning(self) -> str | None:
         """The line that says what other machines can reach (None for a loopback address)."""
         if not self.exposed:
             return None
-        where = f"every network interface ({self.host})" if self._ip.is_unspecified else self.host
+        where = f"every network interface ({self.host})" if self.ip.is_unspecified else self.host
         return (f"rerun: warning: the web viewer (port {self.web_port}) and the recording's gRPC stream "
                 f"(port {self.grpc_port}) listen on {where}: anyone who can reach this machine can watch "
                 f"the cameras and the map while it serves")
@@ -202,13 +206,10 @@ class RerunServer:
         return TERMINAL_COLOUR.sub("", lines[-1]).strip() if lines else "no output"
 
 
-def _family(address: ServeAddress) -> socket.AddressFamily:
-    return socket.AF_INET6 if ipaddress.ip_address(address.host).version == 6 else socket.AF_INET
-
-
 def _check_port_free(address: ServeAddress, port: int, what: str) -> None:
     """InputError naming ``--rerun serve`` when ``port`` cannot be bound on the address's host."""
-    with socket.socket(_family(address), socket.SOCK_STREAM) as probe:
+    family = socket.AF_INET6 if address.ip.version == 6 else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
         probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind((address.host, port))
