@@ -278,8 +278,9 @@ class RerunLogger:
 
     mode: ``spawn`` | ``serve[:[HOST:]WEB_PORT[,GRPC_PORT]]`` | ``save:PATH.rrd``.  ground_truth:
     (N, 4, 4) T_world_cam of frame index 0 … N−1 in any world (a sequence's ``gt_poses``), drawn
-    next to the estimate for frames whose result carries none.  hold_serve: in ``serve`` mode, ``close()`` keeps
-    serving until Ctrl-C (what a command line wants; a library caller usually does not).
+    next to the estimate for frames whose result carries none.  hold_serve: in ``serve`` mode,
+    ``close()`` keeps serving until Ctrl-C (what a command line wants; a library caller usually
+    does not).
     """
 
     def __init__(
