@@ -41,14 +41,18 @@ class RerunObserver:
 
     The viewer opens at ``on_start`` with the sequence's ground truth (drawn with the estimate);
     ``on_finish`` logs the optimised trajectory and the map mesh; ``close`` flushes it (``serve``:
-    keeps serving until Ctrl-C).  An invalid mode raises InputError naming ``--rerun`` at once.
+    keeps serving until Ctrl-C).  An invalid mode, or (serve) a port that is not free, raises
+    InputError naming ``--rerun`` at once, before anything runs or is written.
     """
 
     def __init__(self, mode: str):
+        from omnivo.viz.rerun_server import check_ports_free
         from omnivo.viz.rerun_view import parse_mode
 
         self.mode_text = mode
         self.mode: RerunMode = parse_mode(mode)
+        if self.mode.serve is not None:
+            check_ports_free(self.mode.serve)
         self.logger: RerunLogger | None = None
 
     def on_start(self, sequence: Sequence) -> None:

@@ -166,8 +166,7 @@ class RerunServer:
 
     def __init__(self, address: ServeAddress, executable: str):
         self.address = address
-        _check_port_free(address, address.web_port, "the web viewer port")
-        _check_port_free(address, address.grpc_port, "the gRPC port")
+        check_ports_free(address)
         self._log = tempfile.TemporaryFile()
         command = [executable, "--serve-web", "--bind", address.host, "--port", str(address.grpc_port),
                    "--web-viewer-port", str(address.web_port)]
@@ -206,6 +205,12 @@ class RerunServer:
         return TERMINAL_COLOUR.sub("", lines[-1]).strip() if lines else "no output"
 
 
+def check_ports_free(address: ServeAddress) -> None:
+    """InputError naming ``--rerun serve`` when the web viewer's or the gRPC port cannot be bound."""
+    _check_port_free(address, address.web_port, "the web viewer port")
+    _check_port_free(address, address.grpc_port, "the gRPC port")
+
+
 def _check_port_free(address: ServeAddress, port: int, what: str) -> None:
     """InputError naming ``--rerun serve`` when ``port`` cannot be bound on the address's host."""
     family = socket.AF_INET6 if address.ip.version == 6 else socket.AF_INET
@@ -237,7 +242,23 @@ def _stop(process: subprocess.Popen, log) -> None:
         except subprocess.TimeoutExpired:
             _signal_group(process.pid, signal.SIGKILL)
             process.wait()
+    # the watchdog has exited; its server (same process group) may still be closing its sockets
+    if not _group_gone(process.pid, STOP_TIMEOUT_S):
+        _signal_group(process.pid, signal.SIGKILL)
+        _group_gone(process.pid, STOP_TIMEOUT_S)
     log.close()
+
+
+def _group_gone(pgid: int, timeout_s: float) -> bool:
+    """Wait until no process of the group ``pgid`` is left (at most ``timeout_s``) → whether none is."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        try:
+            os.killpg(pgid, 0)
+        except ProcessLookupError:
+            return True
+        time.sleep(START_POLL_S)
+    return False
 
 
 def _signal_group(pid: int, signum: int) -> None:
