@@ -101,22 +101,28 @@ class CubemapMatcher:
     """Keypoints and flow matches on the cubemap of an ERP camera of fixed size.
 
     cfg: matching settings; erp_height, erp_width, fov_deg: the ERP images; flow: an
-    :class:`~omnivo.vo.flow.OpticalFlow` backend.  Lookup maps are built once here.
+    :class:`~omnivo.vo.flow.OpticalFlow` backend; valid: optional (H, W) bool mask of the bottom
+    camera (False: the rig's own body): no keypoint is taken there and no match may end there.
+    Lookup maps are built once here.
     """
 
-    def __init__(self, cfg: MatchingConfig, erp_height: int, erp_width: int, fov_deg, flow: OpticalFlow):
+    def __init__(self, cfg: MatchingConfig, erp_height: int, erp_width: int, fov_deg, flow: OpticalFlow,
+                 valid: np.ndarray | None = None):
         self.cfg = cfg
         self.flow = flow
         size = cfg.face_size or auto_face_size(erp_width, cfg.face_fov_deg)
         self.cube = CubemapConfig(face_size=size, fov_deg=cfg.face_fov_deg)
         self.projector = CubemapProjector(self.cube, erp_height, erp_width, fov_deg)
+        self._face_ok = self.projector.face_valid
+        if valid is not None:
+            masked = self.projector.erp_to_faces(np.asarray(valid, dtype=np.uint8), cv2.INTER_NEAREST) > 0
+            self._face_ok = self._face_ok & masked
         self._core = self._core_slice()
         # the grid covers the core; each face pixel of the core belongs to one cell
         core_px = self._core.stop - self._core.start
         self._cell = core_px // cfg.grid_cells
         self._grid_px = self._cell * cfg.grid_cells
-        valid = self.projector.face_valid[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
-        self._valid_core = valid
+        self._valid_core = self._face_ok[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
         self._flow_size = max(1, int(round(size * cfg.flow_scale)))
 
     @property
@@ -194,11 +200,11 @@ class CubemapMatcher:
         return out, ok
 
     def _on_face(self, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
-        """(M,) bool: face pixel coordinates inside the face and the image's field of view."""
+        """(M,) bool: face pixel coordinates inside the face, the image's field of view and the mask."""
         n = self.face_size
         inside = (xy >= 0).all(-1) & (xy <= n - 1).all(-1)
         r = np.rint(xy[inside]).astype(np.int64)
-        inside[inside] &= self.projector.face_valid[face[inside], r[:, 1], r[:, 0]]
+        inside[inside] &= self._face_ok[face[inside], r[:, 1], r[:, 0]]
         return inside
 
     def _track(self, ref: FaceView, tgt: FaceView, fwd, bwd, face, xy):

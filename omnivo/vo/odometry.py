@@ -30,7 +30,7 @@ from .keyframes import KeyframeSelector, TrackedView
 from .lifting import lift
 from .matching import CubemapMatcher, Matches
 from .motion_model import MotionModel
-from .photometric import PhotometricResult, PixelTables, prepare_frame, refine
+from .photometric import PhotometricResult, PixelTables, mask_margin_px, prepare_frame, refine
 from .pose_graph import PoseGraph
 
 
@@ -181,9 +181,11 @@ class Odometry:
         top, bottom = frame.top, frame.bottom
         if self.matcher is None:
             h, w = bottom.shape[:2]
-            self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.rig.fov_deg, self.flow)
+            self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.rig.fov_deg, self.flow, self.rig.mask_bottom)
             if self.cfg.photometric.enabled:
-                self._photo_tables = PixelTables(h, w, self.rig.fov_deg, self.cfg.photometric.max_abs_lat_deg)
+                photo = self.cfg.photometric
+                self._photo_tables = PixelTables(h, w, self.rig.fov_deg, photo.max_abs_lat_deg, self.rig.mask_bottom,
+                                                 mask_margin_px(photo.blur_sigma_px))
         with timer("keypoints"):
             view = self.matcher.view(bottom)
         with timer("lift"):

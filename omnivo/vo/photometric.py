@@ -37,6 +37,8 @@ MAD_TO_SIGMA = 1.4826
 """σ of a Gaussian from its median absolute deviation."""
 ROBUST_LOSS = "cauchy"
 LAT_MARGIN_DEG = 5.0
+GAUSSIAN_RADIUS_SIGMAS = 4.0
+"""OpenCV's Gaussian kernel for float images reaches 4σ from its centre."""
 """Pixels selected within ``max_abs_lat_deg`` are still used when the motion takes them this much
 nearer the pole in the current frame."""
 
@@ -47,7 +49,8 @@ class PhotometricFrame:
 
     stack: (H, W, 3) float32 ERP maps (grey I, ∂I/∂u, ∂I/∂v) sampled when the frame is the target;
     points: (N, 3) selected pixels lifted with the frame's depth, rays: (N, 3) their unit rays,
-    intensity: (N,) their grey values, depth_sigma: (N,) their σ_r (m), used when it is the reference.
+    intensity: (N,) their grey values, depth_sigma: (N,) their σ_r (m), used when it is the reference;
+    valid: (H, W) bool mask of the image (None = every pixel), used when it is the target.
     """
 
     stack: np.ndarray
@@ -55,6 +58,7 @@ class PhotometricFrame:
     rays: np.ndarray
     intensity: np.ndarray
     depth_sigma: np.ndarray
+    valid: np.ndarray | None = None
 
     @property
     def num_points(self) -> int:
@@ -122,14 +126,40 @@ def _best_per_cell(score: np.ndarray, cell: int) -> tuple[np.ndarray, np.ndarray
     return by * cell + b // cell, bx * cell + b % cell
 
 
-class PixelTables:
-    """Per-pixel lookup tables of an ERP size, built once: unit rays (H, W, 3) and the mask of
-    pixels away from the poles (H, W)."""
+def _shrink(valid: np.ndarray, margin_px: int, wrap: bool) -> np.ndarray:
+    """(H, W) bool shrunk by ``margin_px`` pixels (the longitudes wrap around for a full sphere)."""
+    if margin_px <= 0:
+        return valid
+    m = margin_px
+    padded = np.pad(valid.astype(np.uint8), ((m, m), (m, m)), mode="edge")
+    if wrap:
+        padded[:, :m], padded[:, -m:] = padded[:, -2 * m:-m], padded[:, m:2 * m]
+    eroded = cv2.erode(padded, np.ones((2 * m + 1, 2 * m + 1), np.uint8), borderType=cv2.BORDER_REPLICATE)
+    return eroded[m:-m, m:-m].astype(bool)
 
-    def __init__(self, height: int, width: int, fov_deg, max_abs_lat_deg: float):
+
+def mask_margin_px(blur_sigma_px: float) -> int:
+    """How far (pixels) a masked region reaches into the image stack: the smoothing kernel's radius
+    (OpenCV's 4σ), one pixel of central difference and one of bilinear interpolation."""
+    return int(math.ceil(GAUSSIAN_RADIUS_SIGMAS * blur_sigma_px)) + 2
+
+
+class PixelTables:
+    """Per-pixel lookup tables of an ERP size, built once: unit rays (H, W, 3), the pixels away from
+    the poles (``lat_ok``, (H, W)) and the camera's mask (``valid``, (H, W) bool or None), shrunk by
+    ``margin_px`` (``mask_margin_px``): no pixel is selected, and no warped pixel is used, where the
+    stack saw the masked pixels."""
+
+    def __init__(self, height: int, width: int, fov_deg, max_abs_lat_deg: float, valid: np.ndarray | None = None,
+                 margin_px: int = 0):
         self.shape = (height, width)
         self.rays = ray_grid(height, width, fov_deg)
+        self.valid = None
+        if valid is not None:
+            self.valid = _shrink(np.asarray(valid, dtype=bool), margin_px, is_full_sphere(fov_deg))
         self.lat_ok = np.abs(self.rays[..., 1]) <= math.sin(math.radians(max_abs_lat_deg))
+        if self.valid is not None:
+            self.lat_ok = self.lat_ok & self.valid
 
 
 def prepare_frame(rgb: np.ndarray, stereo, baseline: float, cfg: PhotometricConfig, fov_deg=None,
@@ -154,12 +184,14 @@ def prepare_frame(rgb: np.ndarray, stereo, baseline: float, cfg: PhotometricConf
     s_r = depth_sigma(rays, r, sig_d[rows, cols].astype(np.float64), baseline, h, fov_deg)
     keep = np.isfinite(s_r)
     rays, r, s_r = rays[keep], r[keep], s_r[keep]
-    return PhotometricFrame(stack, rays * r[:, None], rays, stack[rows[keep], cols[keep], 0].astype(np.float64), s_r)
+    return PhotometricFrame(stack, rays * r[:, None], rays, stack[rows[keep], cols[keep], 0].astype(np.float64), s_r,
+                            tables.valid)
 
 
-def _linearise(T, gain, bias, ref: PhotometricFrame, stack, fov_deg, wrap, max_lat):
+def _linearise(T, gain, bias, ref: PhotometricFrame, cur: PhotometricFrame, fov_deg, wrap, max_lat):
     """Residuals e (n,), Jacobians J (n, 8) and the depth term's ∂e/∂r (n,) of the pixels that land
-    inside the target image (their indices: (n,))."""
+    inside the target image, off its mask (their indices: (n,))."""
+    stack = cur.stack
     R, t = T[:3, :3], T[:3, 3]
     Y = (ref.points - t) @ R                       # T⁻¹ X in the current frame
     h, w = stack.shape[:2]
@@ -167,6 +199,10 @@ def _linearise(T, gain, bias, ref: PhotometricFrame, stack, fov_deg, wrap, max_l
     taps = bilinear_taps(u, v, h, w, wrap=wrap)   # rows must lie in [0, H − 1]
     vals, inside = taps.interpolate(stack), taps.inside
     lat_ok = Y[:, 1] ** 2 <= math.sin(max_lat) ** 2 * np.einsum("ni,ni->n", Y, Y)
+    if cur.valid is not None:
+        rows = np.clip(np.rint(v), 0, h - 1).astype(np.intp)
+        cols = np.rint(u).astype(np.intp) % w
+        lat_ok &= cur.valid[rows, cols]
     idx = np.nonzero(inside & lat_ok)[0]
     vals, Jpi, Y = vals[idx], Jpi[idx], Y[idx]
     gJ = vals[:, 1:2] * Jpi[:, 0] + vals[:, 2:3] * Jpi[:, 1]   # ∂I/∂Y (n, 3)
@@ -230,7 +266,7 @@ def refine(ref: PhotometricFrame, cur: PhotometricFrame, T_ref_cur_init: np.ndar
         P = np.linalg.inv(prior_covariance)
     T, gain, bias = T0.copy(), 1.0, 0.0
     for _ in range(cfg.iterations):
-        e, J, de_dr, idx = _linearise(T, gain, bias, ref, cur.stack, fov_deg, wrap, max_lat)
+        e, J, de_dr, idx = _linearise(T, gain, bias, ref, cur, fov_deg, wrap, max_lat)
         if len(idx) < cfg.min_points:
             fail.reason = f"{len(idx)} pixels in view < {cfg.min_points}"
             return fail
