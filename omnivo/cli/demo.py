@@ -21,6 +21,9 @@ import omnivo
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
 from omnivo.cli.run import parse_max_frames
 from omnivo.errors import SequenceError
+from omnivo.io.sequence import GROUNDTRUTH_FILE
+from omnivo.viz.report import write_report
+from omnivo.vo.run import TRAJECTORY_TUM, run_sequence
 
 DEFAULT_OUT = Path("omnivo_demo_out")
 SAMPLE_SEQUENCE = Path("sequences") / "sample"
@@ -62,8 +65,6 @@ def sample_sequence_path() -> Path:
 
 def _run_odometry(sequence: Path, out: Path, max_frames: int | None, viewer):
     """``omnivo run``'s library function with its defaults (default stereo backend and config)."""
-    from omnivo.vo.run import run_sequence
-
     try:
         return run_sequence(sequence, out, max_frames=max_frames, observer=viewer)
     finally:
@@ -73,10 +74,6 @@ def _run_odometry(sequence: Path, out: Path, max_frames: int | None, viewer):
 
 def _report(sequence: Path, out: Path, summary) -> tuple[Any, Any, str | None]:
     """The report of the run's own metrics (``omnivo eval GT EST --out OUT/report``) → (metrics, report, error)."""
-    from omnivo.viz.report import write_report
-    from omnivo.io.sequence import GROUNDTRUTH_FILE
-    from omnivo.vo.run import TRAJECTORY_TUM
-
     gt, est = sequence / GROUNDTRUTH_FILE, out / TRAJECTORY_TUM
     if not gt.is_file():
         return None, None, f"no ground truth ({gt} is missing)"

@@ -3,10 +3,12 @@ report folder."""
 
 from __future__ import annotations
 
-from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M, format_lengths
+from omnivo.eval.files import evaluate_files
+from omnivo.eval.segments import DEFAULT_SEGMENT_LENGTHS_M, format_lengths, parse_lengths
 from omnivo.eval.trajectory import ALIGN_METHODS, DEFAULT_DELTA, DEFAULT_MAX_DIFF, DELTA_UNITS
 from omnivo.io.trajectory import AUTO, FORMATS
 from omnivo.viz.plots import DEFAULT_VERTICAL, VERTICALS
+from omnivo.viz.report import describe_settings, format_metrics_table, format_segment_table, write_report
 
 
 def register(subparsers) -> None:
@@ -44,10 +46,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from omnivo.eval.files import evaluate_files
-    from omnivo.eval.segments import parse_lengths
-    from omnivo.viz.report import describe_settings, format_metrics_table, format_segment_table, write_report
-
     metrics = evaluate_files(
         args.gt, args.est, fmt=args.format, delta=args.delta, delta_unit=args.delta_unit,
         align=args.align, max_diff=args.max_diff, segment_lengths=parse_lengths(args.segment_lengths),

@@ -5,7 +5,10 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from omnivo.mapping.map_eval import COMPLETENESS_THRESHOLD_M, SURFACE_SAMPLES
+from omnivo.errors import InputError
+from omnivo.io.trajectory import read_tum
+from omnivo.mapping.map_eval import (COMPLETENESS_THRESHOLD_M, SURFACE_SAMPLES, alignment_from_trajectories,
+                                     evaluate_map, read_map_points, read_scene)
 
 METRICS_FILE = "map_metrics.json"
 DEFAULT_VIEW_DISTANCE_M = 8.0
@@ -35,15 +38,10 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from omnivo.errors import InputError
-    from omnivo.mapping.map_eval import alignment_from_trajectories, evaluate_map, read_map_points, read_scene
-
     if (args.est is None) != (args.gt is None):
         raise InputError("--est and --gt go together (the trajectories that align the map to the scene)")
     T, views = None, None
     if args.est:
-        from omnivo.io.trajectory import read_tum
-
         T = alignment_from_trajectories(args.est, args.gt)
         views = read_tum(args.gt)[1][:, :3, 3]
     metrics = evaluate_map(read_map_points(args.map), read_scene(args.scene), threshold_m=args.threshold,

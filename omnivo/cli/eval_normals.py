@@ -16,14 +16,14 @@ from pathlib import Path
 
 import numpy as np
 
+from omnivo.cli.normals import NORMALS_NPY
 from omnivo.errors import InputError
+from omnivo.eval.normal_metrics import NormalMetricsAccumulator
 
 DEFAULT_SIZE = (512, 256)
 
 
 def _metrics_of_predictions(data: str, pred: str) -> dict[str, float]:
-    from omnivo.cli.normals import NORMALS_NPY
-    from omnivo.eval.normal_metrics import NormalMetricsAccumulator
     from omnivo.train.normal_data import ItemReader, find_items
 
     acc = NormalMetricsAccumulator()

@@ -12,8 +12,12 @@ from pathlib import Path
 
 import numpy as np
 
+from omnivo.cli.stereo import parse_settings
 from omnivo.errors import InputError
 from omnivo.eval.stereo_eval import EvalPair, StereoEvaluation, evaluate_stereo, write_evaluation
+from omnivo.io.calib import Calib
+from omnivo.io.pairs import open_pairs
+from omnivo.stereo import load
 
 PAIR_FIELDS = ("top", "bottom", "depth", "disparity", "mask", "meta")
 """Fields of a pairs folder the evaluation reads."""
@@ -21,8 +25,6 @@ PAIR_FIELDS = ("top", "bottom", "depth", "disparity", "mask", "meta")
 
 def iter_eval_pairs(folder, count: int):
     """The first ``count`` pairs of an opened pairs folder as :class:`EvalPair` (GT masked by its valid bit)."""
-    from omnivo.io.calib import Calib
-
     for i in range(count):
         s = folder.read(i, PAIR_FIELDS)
         if "baseline" not in s.meta:
@@ -38,9 +40,6 @@ def eval_stereo_folder(pairs_dir: str | Path, backend: str = "sgbm", *, max_pair
                        config: dict | None = None, out: str | Path | None = None,
                        progress: bool = True) -> StereoEvaluation:
     """Evaluate backend ``backend`` on (the first ``max_pairs`` of) a pairs folder; optionally write files."""
-    from omnivo.io.pairs import open_pairs
-    from omnivo.stereo import load
-
     folder = open_pairs(pairs_dir)
     if max_pairs is not None and max_pairs < 1:
         raise InputError(f"--max-pairs must be ≥ 1, got {max_pairs}")
@@ -69,8 +68,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from omnivo.cli.stereo import parse_settings
-
     evaluation = eval_stereo_folder(args.pairs, args.stereo, max_pairs=args.max_pairs,
                                     config=parse_settings(args.set), out=args.out, progress=not args.quiet)
     print(evaluation.markdown(), end="")

@@ -19,7 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
+from omnivo.cli.stereo import parse_frames
 from omnivo.errors import InputError
+from omnivo.io.images import IMAGE_SUFFIXES, read_rgb, write_rgb
+from omnivo.io.sequence import open_sequence
 
 NORMALS_NPY = "normals.npy"
 NORMALS_HA_NPY = "normals_ha.npy"
@@ -39,10 +42,6 @@ class NormalsRunSummary:
 
 def _sources(path: str, fov_deg, frames: str | None):
     """(fov, [(name, loader)]) of a sequence folder or one image file."""
-    from omnivo.cli.stereo import parse_frames
-    from omnivo.io.images import IMAGE_SUFFIXES, read_rgb
-    from omnivo.io.sequence import open_sequence
-
     p = Path(path)
     if p.is_dir():
         if fov_deg is not None:
@@ -61,7 +60,6 @@ def normals_to_folder(source: str, out: str | Path, checkpoint: str | None = Non
     """Estimate normals of every frame of ``source`` into ``out`` (module docstring) → summary."""
     from tqdm import tqdm
 
-    from omnivo.io.images import write_rgb
     from omnivo.nets.normal.inference import estimate_normals, load_normal_estimator, normals_to_rgb, resolve_checkpoint
     from omnivo.train.distributed import resolve_device
 

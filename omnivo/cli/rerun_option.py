@@ -16,9 +16,11 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+from omnivo.viz.rerun_server import check_ports_free
+from omnivo.viz.rerun_view import RerunLogger, RerunMode, parse_mode
+
 if TYPE_CHECKING:
     from omnivo.io.sequence import Sequence
-    from omnivo.viz.rerun_view import RerunLogger, RerunMode
     from omnivo.vo.odometry import FrameResult
     from omnivo.vo.run import RunSummary
 
@@ -46,9 +48,6 @@ class RerunObserver:
     """
 
     def __init__(self, mode: str):
-        from omnivo.viz.rerun_server import check_ports_free
-        from omnivo.viz.rerun_view import parse_mode
-
         self.mode_text = mode
         self.mode: RerunMode = parse_mode(mode)
         if self.mode.serve is not None:
@@ -56,8 +55,6 @@ class RerunObserver:
         self.logger: RerunLogger | None = None
 
     def on_start(self, sequence: Sequence) -> None:
-        from omnivo.viz.rerun_view import RerunLogger
-
         self.logger = RerunLogger(self.mode_text, ground_truth=sequence.gt_poses, hold_serve=True)
 
     def on_frame(self, result: FrameResult) -> None:

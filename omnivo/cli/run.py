@@ -5,6 +5,7 @@ from __future__ import annotations
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
 from omnivo.errors import InputError
 from omnivo.eval.segments import format_lengths
+from omnivo.vo.run import run_sequence
 
 DEFAULT_STEREO = "sgbm"
 
@@ -65,8 +66,6 @@ def format_summary(summary) -> str:
 
 
 def run(args) -> int:
-    from omnivo.vo.run import run_sequence
-
     viewer = attach_rerun(args.rerun)
     try:
         summary = run_sequence(args.sequence, args.out, stereo=args.stereo, config_path=args.config,

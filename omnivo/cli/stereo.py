@@ -28,6 +28,12 @@ from omnivo.errors import InputError
 from omnivo.geometry.erp import lat_range
 from omnivo.geometry.rig import Rig
 from omnivo.geometry.spherical_stereo import depth_to_disparity, depth_to_points
+from omnivo.io.calib import Calib
+from omnivo.io.images import read_rgb, write_rgb
+from omnivo.io.sequence import open_sequence
+from omnivo.stereo import load
+from omnivo.stereo.rig_stereo import match_rig
+from omnivo.viz.colormaps import colorize_depth, colorize_disparity, colorize_uncertainty
 
 DISPLAY_NEAR_DEPTH_M = 1.0
 """Nearest depth of the colour scales (lightest colour)."""
@@ -80,9 +86,6 @@ def write_frame_outputs(folder: Path, result, bottom: np.ndarray, calib) -> None
     """Write the npy maps, their colour-mapped PNGs and points.ply of one frame into ``folder``."""
     import open3d as o3d
 
-    from omnivo.io.images import write_rgb
-    from omnivo.viz.colormaps import colorize_depth, colorize_disparity, colorize_uncertainty
-
     folder.mkdir(parents=True, exist_ok=True)
     rectified = result.disparity_rectified is not None
     disparity_name = "disparity_rectified" if rectified else "disparity"
@@ -112,9 +115,6 @@ class StereoRunSummary:
 
 
 def _image_pair_source(top_path: str, bottom_path: str, baseline: float | None, fov_deg):
-    from omnivo.io.calib import Calib
-    from omnivo.io.images import read_rgb
-
     if baseline is None:
         raise InputError("--baseline (m) is required with a TOP BOTTOM image pair")
     calib = Calib(baseline=baseline, fov_deg=None if fov_deg is None else tuple(fov_deg))
@@ -128,8 +128,6 @@ def _image_pair_source(top_path: str, bottom_path: str, baseline: float | None, 
 
 
 def _sequence_source(path: str, frames: str | None):
-    from omnivo.io.sequence import open_sequence
-
     seq = open_sequence(path)
 
     def loader(i):
@@ -149,9 +147,6 @@ def stereo_to_folder(inputs: list[str], out: str | Path, backend: str = "sgbm", 
     Writes ``out/<frame name>/`` as in the module docstring; returns a :class:`StereoRunSummary`.
     """
     from tqdm import tqdm
-
-    from omnivo.stereo import load
-    from omnivo.stereo.rig_stereo import match_rig
 
     if len(inputs) == 1:
         if baseline is not None or fov_deg is not None:

@@ -7,6 +7,11 @@ import shlex
 import sys
 
 from omnivo.errors import InputError
+from omnivo.synth.bench import run_benchmark
+from omnivo.synth.pairs import PairsConfig, generate_pairs
+from omnivo.synth.render import CameraEffects, RenderConfig
+from omnivo.synth.sequence import SequenceConfig, generate_sequence
+from omnivo.synth.trajectory import TrajectoryConfig
 
 LAYOUT_CHOICES = ("realistic", "indoor", "outdoor", "chaotic", "mixed")
 
@@ -82,9 +87,6 @@ def _command_line() -> str:
 
 
 def run_pairs(args) -> int:
-    from omnivo.synth.pairs import PairsConfig, generate_pairs
-    from omnivo.synth.render import RenderConfig
-
     w, h = parse_size(args.size)
     cfg = PairsConfig(count=args.count, layout=args.layout, seed=args.seed, pairs_per_scene=args.pairs_per_scene,
                       render=RenderConfig(width=w, height=h))
@@ -95,10 +97,6 @@ def run_pairs(args) -> int:
 
 
 def run_sequence(args) -> int:
-    from omnivo.synth.render import CameraEffects, RenderConfig
-    from omnivo.synth.sequence import SequenceConfig, generate_sequence
-    from omnivo.synth.trajectory import TrajectoryConfig
-
     w, h = parse_size(args.size)
     if args.fps <= 0:
         raise InputError(f"--fps must be > 0, got {args.fps}")
@@ -117,8 +115,6 @@ def run_sequence(args) -> int:
 
 
 def run_bench(args) -> int:
-    from omnivo.synth.bench import run_benchmark
-
     w, h = parse_size(args.size)
     if args.count < 1:
         raise InputError(f"--count must be ≥ 1, got {args.count}")

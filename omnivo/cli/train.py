@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from omnivo.cli.stereo import parse_settings
 from omnivo.errors import ConfigError
 
 STAGE_NAMES = ("normal", "disparity", "uncertainty")
@@ -58,8 +59,6 @@ def register(subparsers) -> None:
 
 
 def run(args) -> int:
-    from omnivo.cli.stereo import parse_settings
-
     result = train_from_file(args.stage, args.config, args.out, resume=args.resume,
                              settings=parse_settings(args.set), stop_at=args.stop_at, progress=not args.quiet)
     if not result.finished:

@@ -20,7 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from omnivo.errors import InputError
+from omnivo.eval.trajectory import associate
 from omnivo.geometry.poses import make_pose, transform_points
+from omnivo.io.trajectory import load_trajectory
 
 COMPLETENESS_THRESHOLD_M = 0.05
 SURFACE_SAMPLES = 200_000
@@ -162,8 +164,5 @@ def alignment_from_poses(T_gt_cam: np.ndarray, T_est_cam: np.ndarray) -> np.ndar
 def alignment_from_trajectories(est_path: str | Path, gt_path: str | Path) -> np.ndarray:
     """T_gt_est (4, 4) of two TUM trajectory files, poses associated by timestamp
     (:func:`alignment_from_poses`)."""
-    from omnivo.eval.trajectory import associate
-    from omnivo.io.trajectory import load_trajectory
-
     ref, est, _, _ = associate(load_trajectory(gt_path), load_trajectory(est_path))
     return alignment_from_poses(np.stack(ref.poses_se3), np.stack(est.poses_se3))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from omnivo.errors import ConfigError
+
 
 def flush_denormals() -> bool:
     """Make CPU kernels treat subnormal floats as zero (FTZ/DAZ); returns whether the CPU supports it.
@@ -27,8 +29,6 @@ def resolve_device(spec: str, where: str, local_rank: int | None = None):
     """``auto`` → the accelerator torch finds (with ``local_rank``: that process's one of them), else
     the CPU; any other string as a torch device.  ConfigError naming ``where`` when it is none."""
     import torch
-
-    from omnivo.errors import ConfigError
 
     if spec == AUTO_DEVICE:
         if not torch.accelerator.is_available():

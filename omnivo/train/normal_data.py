@@ -27,10 +27,13 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
+from omnivo.config import from_dict, merge, to_dict
 from omnivo.errors import ConfigError, SequenceError
 from omnivo.geometry.erp import fov_radians, lonlat_grid
 from omnivo.geometry.normals import cam_to_heading_aligned, normals_from_depth
-from omnivo.config import from_dict, merge, to_dict
+from omnivo.io.calib import CALIB_FILE
+from omnivo.io.pairs import PAIRS_FILE, open_pairs
+from omnivo.io.sequence import open_sequence
 from omnivo.synth.dataset import StereoAugment, photometric_jitter
 
 NORMALS_DIR = "normals"
@@ -81,9 +84,6 @@ class ImageItem:
 
 
 def _find_roots(path: Path) -> list[tuple[Path, str]]:
-    from omnivo.io.calib import CALIB_FILE
-    from omnivo.io.pairs import PAIRS_FILE
-
     if (path / PAIRS_FILE).is_file():
         return [(path, "pairs")]
     if (path / CALIB_FILE).is_file():
@@ -100,9 +100,6 @@ def find_items(paths: Sequence[str | Path]) -> list[ImageItem]:
 
     Raises SequenceError for a missing path or one without any usable folder.
     """
-    from omnivo.io.pairs import open_pairs
-    from omnivo.io.sequence import open_sequence
-
     items: list[ImageItem] = []
     seen: set[Path] = set()
     for p in map(Path, paths):
@@ -139,9 +136,6 @@ class ItemReader:
 
     def _folder(self, item: ImageItem):
         if item.root not in self._open:
-            from omnivo.io.pairs import open_pairs
-            from omnivo.io.sequence import open_sequence
-
             self._open[item.root] = open_pairs(item.root) if item.kind == "pairs" else open_sequence(item.root)
         return self._open[item.root]
 

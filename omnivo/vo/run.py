@@ -31,9 +31,13 @@ import numpy as np
 import omnivo.stereo
 from omnivo import __version__
 from omnivo.errors import InputError, OmnivoError, SequenceError
-from omnivo.eval.trajectory import TrajectoryMetrics
+from omnivo.eval.trajectory import TrajectoryMetrics, evaluate
+from omnivo.geometry.poses import pose_to_quat
 from omnivo.io.sequence import Sequence, open_sequence
-from omnivo.mapping.tsdf import TsdfMap
+from omnivo.io.trajectory import write_kitti, write_tum
+from omnivo.mapping.map_eval import alignment_from_poses, evaluate_map, read_scene
+from omnivo.mapping.tsdf import TsdfMap, write_map
+
 from .config import OdometryConfig, load_config
 from .odometry import FrameResult, Odometry, RunResult
 from .stream import StreamedFrame, read_ahead
@@ -89,8 +93,6 @@ def _versions() -> dict:
 
 
 def _frame_line(result: FrameResult) -> str:
-    from omnivo.geometry.poses import pose_to_quat
-
     t, q = pose_to_quat(result.T_world_cam)
     d = result.to_json()
     d["pose_tum"] = [round(float(x), 7) for x in (*t, *q)]
@@ -103,8 +105,6 @@ def _trajectory_metrics(seq, run: RunResult) -> tuple[TrajectoryMetrics | None, 
     if seq.gt_poses is None or len(run.indices) < 2:
         return None, None
     from evo.core.trajectory import PoseTrajectory3D
-
-    from omnivo.eval.trajectory import evaluate
 
     ref = PoseTrajectory3D(poses_se3=list(seq.gt_poses[run.indices]), timestamps=run.timestamps.copy())
     est = PoseTrajectory3D(poses_se3=list(run.poses), timestamps=run.timestamps.copy())
@@ -257,8 +257,6 @@ def _track_one(job: _Job, item: StreamedFrame, log, observer: RunObserver | None
 
 
 def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluate: bool) -> RunSummary:
-    from omnivo.io.trajectory import write_kitti, write_tum
-
     seq, cfg, out = job.seq, job.cfg, job.out
     mapper = None if job.failed else job.mapper
     files = {"frames": str(out / FRAMES_FILE)}
@@ -295,8 +293,6 @@ def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluat
 
 
 def _write_map(mapper, run: RunResult, out: Path):
-    from omnivo.mapping.tsdf import write_map
-
     t = time.perf_counter()
     mesh, cloud = mapper.build(dict(zip(run.indices.tolist(), run.poses)))
     stats = write_map(mesh, cloud, out / MAP_MESH, out / MAP_POINTS)
@@ -309,7 +305,6 @@ def _map_metrics(seq, run: RunResult, cloud, cfg: OdometryConfig) -> dict | None
     """Map accuracy / completeness against the sequence's scene.ply (None without it or GT poses)."""
     if seq.scene_mesh_path is None or seq.gt_poses is None or len(cloud.points) == 0:
         return None
-    from omnivo.mapping.map_eval import alignment_from_poses, evaluate_map, read_scene
 
     T_gt_est = alignment_from_poses(seq.gt_poses[run.indices], run.poses)
     return evaluate_map(np.asarray(cloud.points), read_scene(seq.scene_mesh_path), T_scene_map=T_gt_est,
