@@ -35,11 +35,13 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from omnivo.calib.sequence import CalibrateConfig, calibrate_sequence  # noqa: E402
 from omnivo.cli.stereo import write_frame_outputs  # noqa: E402
+from omnivo.geometry.rig import Rig  # noqa: E402
 from omnivo.geometry.erp import lonlat_grid, polar_angle_rows  # noqa: E402
 from omnivo.geometry.spherical_stereo import depth_to_points, top_to_bottom_grid  # noqa: E402
 from omnivo.io.sequence import open_sequence  # noqa: E402
-from omnivo.stereo import load  # noqa: E402
+from omnivo.stereo import load, match_rig  # noqa: E402
 
 SCENES = ("hall", "room", "stairs")
 DEFAULT_DATA = Path("../shared/data/360sdnet_realworld")
@@ -106,18 +108,35 @@ def wall_planarity(depth: np.ndarray, valid: np.ndarray, region_deg) -> dict[str
             "window_valid_share": float(valid[window].mean()), "points": int(len(pts))}
 
 
-def check(data: Path, backend: str, images: Path | None) -> dict:
+def _calibrated_rig(seq) -> tuple[Rig, dict]:
+    """The sequence's rig with the ``omnivo calibrate`` estimate of its one frame, and that estimate."""
+    result = calibrate_sequence(seq, CalibrateConfig(frames=1))
+    ext = result.extrinsics
+    rig = Rig(seq.calib.height, seq.calib.width, seq.calib.baseline, seq.calib.fov_deg,
+              np.array(ext.R_bottom_top), np.array(ext.t_bottom_top))
+    return rig, {"rotation_deg": result.estimate.rotation_deg, "misalignment_before_px": result.misalignment_before_px,
+                 "misalignment_after_px": result.misalignment_after_px}
+
+
+def check(data: Path, backend: str, images: Path | None, calibrate: bool = False) -> dict:
+    """The checks of one backend on the three pairs; with ``calibrate``, on the pairs rectified with
+    the ``omnivo calibrate`` estimate (the photometric check then warps the rectified top image onto
+    the rectified bottom one with the rectified disparity; depth is the original bottom camera's)."""
     matcher = load(backend)
     out = {}
     for scene in SCENES:
         seq = open_sequence(data / scene)
         frame = seq[0]
-        r = matcher(frame.top, frame.bottom, seq.calib)
-        out[scene] = {"photometric": photometric_ratio(frame.top, frame.bottom, r.disparity),
+        rig, estimate = _calibrated_rig(seq) if calibrate else (seq.rig, None)
+        r = match_rig(matcher, frame.top, frame.bottom, rig)
+        top, bottom = rig.rectify_pair(frame.top, frame.bottom)
+        disparity = r.disparity if r.disparity_rectified is None else r.disparity_rectified
+        out[scene] = {"photometric": photometric_ratio(top, bottom, disparity),
                       "wall": wall_planarity(r.depth, r.valid, WALL_REGIONS_DEG[scene]),
-                      "valid_share": float(r.valid.mean())}
+                      "valid_share": float(r.valid.mean()), "calibration": estimate}
         if images is not None:
-            write_frame_outputs(images / backend / scene, r, frame.bottom, seq.calib)
+            write_frame_outputs(images / (backend + ("+calibrate" if calibrate else "")) / scene, r, frame.bottom,
+                                seq.calib)
     out["mean_ratio"] = float(np.mean([out[s]["photometric"]["ratio"] for s in SCENES]))
     return out
 
@@ -128,6 +147,8 @@ def main(argv=None) -> int:
     ap.add_argument("--backends", nargs="+", default=["sgbm", "cubemap"])
     ap.add_argument("--images", default="results/tmp/real_pairs", help="folder for the per-frame outputs ('' = none)")
     ap.add_argument("--out", default="results/real_pairs.json")
+    ap.add_argument("--calibrate", action="store_true",
+                    help="also run each backend on the pairs rectified with their omnivo calibrate estimate")
     args = ap.parse_args(argv)
     data = Path(args.data)
     if not all((data / s).is_dir() for s in SCENES):
@@ -135,6 +156,8 @@ def main(argv=None) -> int:
         return 2
     images = Path(args.images) if args.images else None
     results = {b: check(data, b, images) for b in args.backends}
+    if args.calibrate:
+        results.update({f"{b}+calibrate": check(data, b, images, calibrate=True) for b in args.backends})
     for b, res in results.items():
         for s in SCENES:
             ph, wall = res[s]["photometric"], res[s]["wall"]
