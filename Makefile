@@ -4,13 +4,17 @@ DEMO_CMD := $(VENV_BIN)/omnivo demo
 # Idle OpenMP threads spinning on a small shared CPU slow torch several-fold.
 export OMP_WAIT_POLICY ?= PASSIVE
 
-.PHONY: setup test demo
+.PHONY: setup test test-wheel demo
 
 setup:
 	tools/setup_env.sh
 
 test: setup
 	$(VENV_BIN)/python -m pytest
+
+# Build the sdist and wheel, install the wheel in a new venv and run it there (tests/distribution).
+test-wheel: setup
+	$(VENV_BIN)/python -m pytest -m wheel
 
 demo: setup
 	$(DEMO_CMD)

@@ -8,7 +8,7 @@ from pathlib import Path
 import omnivo
 
 ROOT = Path(omnivo.__file__).resolve().parent
-ORDER = ("errors", "config", "geometry", "io", "eval", "synth", "nets", "stereo", "mapping", "vo", "viz",
+ORDER = ("errors", "versions", "config", "geometry", "io", "eval", "synth", "nets", "stereo", "mapping", "vo", "viz",
          "train", "cli")
 """Bottom first: a package may import only packages to its left."""
 

@@ -2,7 +2,7 @@
 
 No arguments needed::
 
-    omnivo demo                      # sequences/sample → omnivo_demo_out/
+    omnivo demo                      # the bundled sample → omnivo_demo_out/
     omnivo demo --rerun spawn        # … and watch it live (or serve, or save:PATH.rrd)
 
 It runs the same library function as ``omnivo run`` (default stereo backend, default config), so
@@ -22,8 +22,9 @@ from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
 from omnivo.errors import OmnivoError, SequenceError
 
 DEFAULT_OUT = Path("omnivo_demo_out")
-SAMPLE_SEQUENCE = Path("sequences") / "sample"
-"""The bundled sample, relative to the source tree's root (the folder above the package)."""
+SAMPLE_SEQUENCE = Path("data") / "sample"
+"""The bundled sample, relative to the package folder: package data, so an installed wheel has it too
+(``sequences/sample`` in the source tree is a link to it)."""
 REPORT_DIR = "report"
 """Sub-folder of the out folder with the evaluation report."""
 CALIB_FILE = "calib.yaml"
@@ -49,12 +50,12 @@ class DemoResult:
 
 
 def sample_sequence_path() -> Path:
-    """``sequences/sample`` of the source tree this package was loaded from (SequenceError if absent)."""
-    path = Path(omnivo.__file__).resolve().parent.parent / SAMPLE_SEQUENCE
+    """``omnivo/data/sample`` of the package this was loaded from (SequenceError if absent)."""
+    path = Path(omnivo.__file__).resolve().parent / SAMPLE_SEQUENCE
     if not (path / CALIB_FILE).is_file():
         raise SequenceError(
-            f"{path}: the bundled sample sequence is missing (it ships with the omnivo source tree, "
-            f"not with an installed wheel); pass a sequence folder with --sequence"
+            f"{path}: the bundled sample sequence is missing (it is package data of omnivo: "
+            f"reinstall omnivo); pass a sequence folder with --sequence"
         )
     return path
 
@@ -140,7 +141,7 @@ def register(subparsers) -> None:
         "demo",
         help="run the odometry on the bundled sample sequence and evaluate it (no arguments needed)",
         description=(
-            "Runs `omnivo run` with the default stereo backend on sequences/sample (or --sequence), "
+            "Runs `omnivo run` with the default stereo backend on the bundled sample sequence (or --sequence), "
             "writes the run outputs and an evaluation report (report/) into --out, and prints "
             "RTE / RRE / ATE, the frame rate and where the files are."
         ),

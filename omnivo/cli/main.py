@@ -7,7 +7,6 @@ import importlib
 import os
 import sys
 
-from omnivo import __version__
 from omnivo.errors import OmnivoError
 
 COMMANDS: tuple[str, ...] = (
@@ -35,12 +34,27 @@ def set_thread_defaults() -> None:
         os.environ.setdefault(*OMP_WAIT_POLICY)
 
 
+class VersionAction(argparse.Action):
+    """``--version``: omnivo's version, then Python's and the key dependencies' (``omnivo.versions``,
+    as ``run.json`` records them), read only when asked for."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=default, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from omnivo.versions import format_versions
+
+        print(format_versions())
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``omnivo`` parser with every subcommand of :data:`COMMANDS` registered."""
     parser = argparse.ArgumentParser(
         prog="omnivo", description="Omnidirectional (360°) top-bottom stereo visual odometry."
     )
-    parser.add_argument("--version", action="version", version=f"omnivo {__version__}")
+    parser.add_argument("--version", action=VersionAction,
+                        help="print the versions of omnivo, Python and the key dependencies, and exit")
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     for name in COMMANDS:
         importlib.import_module(f"omnivo.cli.{name}").register(subparsers)

@@ -17,21 +17,18 @@ A failure or Ctrl-C mid-run still writes the trajectory of the frames done so fa
 from __future__ import annotations
 
 import json
-import platform
 import time
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
-from omnivo import __version__
 from omnivo.errors import OmnivoError, SequenceError
+from omnivo.versions import versions
 from .config import OdometryConfig, load_config
 from .odometry import FrameResult, Odometry, RunResult
 
-VERSIONED_PACKAGES = ("numpy", "opencv-python-headless", "gtsam", "open3d", "evo", "scipy")
 FRAMES_FILE = "frames.jsonl"
 TRAJECTORY_TUM = "trajectory.tum"
 TRAJECTORY_KITTI = "trajectory_kitti.txt"
@@ -65,16 +62,6 @@ class RunSummary:
     @property
     def timestamps(self) -> np.ndarray:
         return self.run.timestamps
-
-
-def _versions() -> dict:
-    out = {"omnivo": __version__, "python": platform.python_version()}
-    for pkg in VERSIONED_PACKAGES:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
 
 
 def _frame_line(result: FrameResult) -> str:
@@ -253,7 +240,7 @@ def _write_outputs(seq, cfg, out: Path, run: RunResult, mapper, t0: float, t_tra
         tracking_fps=frames / t_track if t_track > 0 else 0.0, end_to_end_fps=frames / wall if wall > 0 else 0.0,
         metrics=metrics, map_metrics=map_metrics, files=files, run=run)
     doc = {
-        "sequence": str(seq.root), "config": cfg.to_dict(), "versions": _versions(),
+        "sequence": str(seq.root), "config": cfg.to_dict(), "versions": versions(),
         "frames": frames, "frames_in_sequence": len(seq), "lost": run.num_lost, "lost_frames":
         [int(i) for i, s in zip(run.indices, run.statuses) if s == "lost"], "keyframes": run.keyframes,
         "edges": run.num_edges, "timings_s": {k: round(v, 4) for k, v in run.timings.items()},

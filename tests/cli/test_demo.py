@@ -20,7 +20,7 @@ SEED = 1
 
 def test_sample_sequence_found():
     path = demo.sample_sequence_path()
-    assert path.parts[-2:] == ("sequences", "sample")
+    assert path.parts[-3:] == ("omnivo", "data", "sample")
     assert (path / demo.CALIB_FILE).is_file()
 
 

@@ -1,12 +1,14 @@
 import importlib
 import subprocess
 import sys
+from importlib import metadata
 
 import pytest
 
 from omnivo import __version__
 from omnivo.cli import main as cli_main
 from omnivo.errors import SequenceError
+from omnivo.versions import KEY_PACKAGES, format_versions
 
 
 @pytest.mark.parametrize("name", cli_main.COMMANDS)
@@ -22,7 +24,12 @@ def test_parser_builds_with_every_command():
 
 def test_version(capsys):
     assert cli_main.main(["--version"]) == 0
-    assert capsys.readouterr().out.strip() == f"omnivo {__version__}"
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0] == f"omnivo {__version__}"
+    assert lines == format_versions().splitlines()  # what run.json records, one name a line
+    names = [line.split(" ", 1)[0] for line in lines]
+    assert names == ["omnivo", "python", *KEY_PACKAGES]
+    assert lines[names.index("numpy")] == f"numpy {metadata.version('numpy')}"
 
 
 def test_usage_error_returns_2(capsys):

@@ -1,11 +1,11 @@
 import json
-from pathlib import Path
 
 import cv2
 import numpy as np
 import open3d as o3d
 import pytest
 
+from omnivo.cli.demo import sample_sequence_path
 from omnivo.errors import InputError
 from omnivo.geometry.erp import ray_grid
 from omnivo.io.images import read_rgb
@@ -15,7 +15,7 @@ from omnivo.synth.sequence import (META_FILE, SequenceConfig, config_from_settin
 
 from synth_helpers import small
 
-SAMPLE = Path(__file__).resolve().parents[2] / "sequences" / "sample"
+SAMPLE = sample_sequence_path()
 CFG = SequenceConfig(frames=5, layout="indoor", seed=3, baseline=0.25, render=small(48))
 
 
@@ -77,7 +77,7 @@ class TestSequence:
 def test_sample_first_frame_regenerates():
     """The shipped sample is this generator's output: frame 0 renders again from its meta.json."""
     if not (SAMPLE / META_FILE).is_file():
-        pytest.skip("sequences/sample has no meta.json")
+        pytest.skip(f"{SAMPLE} has no meta.json")
     meta = json.loads((SAMPLE / META_FILE).read_text())
     cfg = config_from_settings(meta["settings"])
     plan = plan_sequence(cfg)
