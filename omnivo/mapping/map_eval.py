@@ -118,7 +118,9 @@ def evaluate_map(map_points: np.ndarray, scene_mesh, threshold_m: float = COMPLE
         raise InputError("the map has no points")
     scene = o3d.t.geometry.RaycastingScene()
     scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(scene_mesh))
-    dist = scene.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy()
+    # Sorted: the TSDF map lists the same points in another order from run to run, and a float32 mean
+    # depends on the order it sums in; sorted, the mean is the same for the same points.
+    dist = np.sort(scene.compute_distance(o3d.core.Tensor(pts.astype(np.float32))).numpy())
     o3d.utility.random.seed(SAMPLE_SEED)
     surface = np.asarray(scene_mesh.sample_points_uniformly(number_of_points=samples).points)
     near, _ = cKDTree(pts).query(surface, k=1, distance_upper_bound=threshold_m)

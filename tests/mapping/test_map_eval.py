@@ -35,6 +35,15 @@ class TestEvaluateMap:
         assert 0.005 < m.accuracy_mean_m < 0.1
         assert m.accuracy_p90_m == pytest.approx(0.1, abs=0.01)
 
+    def test_point_order_does_not_change_the_figures(self):
+        """A TSDF map lists the same points in another order from run to run: the same metrics, to the
+        bit (distances from 1e-5 to 1 m off the wall z = 3, so a float32 sum depends on its order)."""
+        mesh, n = box(), 20_000
+        rng = np.random.default_rng(0)
+        pts = np.column_stack([rng.uniform(-1, 1, n), rng.uniform(-0.5, 0.5, n), 3.0 + np.geomspace(1e-5, 1.0, n)])
+        shuffled = pts[rng.permutation(n)]
+        assert evaluate_map(shuffled, mesh, samples=2_000) == evaluate_map(pts, mesh, samples=2_000)
+
     def test_half_the_surface(self):
         mesh = box((2.0, 2.0, 2.0))
         pts = surface_points(mesh, 100_000)
