@@ -1,15 +1,17 @@
-"""Paths and the subprocess runner of the wheel tests."""
+"""Paths, pyproject.toml and the subprocess runner of the packaging tests."""
 
 from __future__ import annotations
 
 import os
 import subprocess
+import tomllib
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 CONSTRAINTS = ROOT / "constraints.txt"
+PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
 
 
 def run(cmd: list, cwd: Path | None = None, timeout: float = 600) -> subprocess.CompletedProcess:

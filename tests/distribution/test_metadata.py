@@ -10,8 +10,6 @@
 from __future__ import annotations
 
 import sys
-import tomllib
-from pathlib import Path
 
 import pytest
 from packaging.requirements import Requirement
@@ -20,10 +18,9 @@ from packaging.version import Version
 
 from omnivo.cli.demo import sample_sequence_path
 
-ROOT = Path(__file__).resolve().parents[2]
-PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text())
+from dist_helpers import CONSTRAINTS, PYPROJECT, ROOT
+
 PROJECT = PYPROJECT["project"]
-CONSTRAINTS = ROOT / "constraints.txt"
 
 TESTED_EXTRAS = ("dev",)
 """The extras that tools/setup_env.sh installs, and so CI tests: constraints.txt pins them."""
