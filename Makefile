@@ -9,7 +9,8 @@ export OMP_WAIT_POLICY ?= PASSIVE
 setup:
 	tools/setup_env.sh
 
-test: setup
+test:
+	tools/setup_env.sh --test
 	$(VENV_BIN)/python -m pytest
 
 # Build the sdist and wheel, install the wheel in a new venv and run it there (tests/distribution).

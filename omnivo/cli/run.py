@@ -3,8 +3,21 @@
 from __future__ import annotations
 
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
+from omnivo.errors import InputError
+from omnivo.eval.segments import format_lengths
 
 DEFAULT_STEREO = "sgbm"
+
+
+def parse_max_frames(text: str) -> int:
+    """argparse ``type`` of ``--max-frames``: a whole number ≥ 1 (InputError naming the option, one line)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise InputError(f"--max-frames {text!r}: expected a whole number of frames") from None
+    if value < 1:
+        raise InputError(f"--max-frames {text!r}: must be at least 1")
+    return value
 
 
 def register(subparsers) -> None:
@@ -13,13 +26,14 @@ def register(subparsers) -> None:
         description=("Tracks every frame (stereo depth, cubemap flow matches, uncertainty-filtered 3D alignment, "
                      "GTSAM pose graph) and fuses keyframe depth into a TSDF map. Writes trajectory.tum, "
                      "trajectory_kitti.txt, frames.jsonl, map_mesh.ply, map_points.ply and run.json into OUT; "
-                     "with ground truth it prints RTE, RRE (1 frame apart) and ATE."))
+                     "with ground truth it prints RTE, RRE, RPE (1 frame apart), ATE and, on a path longer "
+                     "than 100 m, the KITTI segment drift."))
     p.add_argument("sequence", help="sequence folder (calib.yaml, top/, bottom/, …)")
     p.add_argument("--out", required=True, help="output folder (created; existing files are replaced)")
     p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
                                     "'gt' uses the sequence's ground-truth depth")
     p.add_argument("--config", help="YAML config file (keys of omnivo.vo.config.OdometryConfig)")
-    p.add_argument("--max-frames", type=int, help="track only the first N frames")
+    p.add_argument("--max-frames", type=parse_max_frames, metavar="N", help="track only the first N frames")
     p.add_argument("--no-map", action="store_true", help="do not build the TSDF map")
     p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
     add_rerun_argument(p)
@@ -35,7 +49,12 @@ def format_summary(summary) -> str:
     elif summary.metrics:
         m = summary.metrics
         lines.append(f"RTE {m['rte_m']['rmse']:.4f} m/frame   RRE {m['rre_deg']['rmse']:.4f} deg/frame   "
-                     f"ATE {m['ate_m']['rmse']:.4f} m   (RMSE; RPE delta 1 frame, ATE after SE(3) alignment)")
+                     f"RPE {m['rpe_full']['rmse']:.4f}   ATE {m['ate_m']['rmse']:.4f} m   "
+                     f"(RMSE; RTE, RRE, RPE over pairs 1 frame apart, ATE after SE(3) alignment)")
+        if "segments" in m:
+            seg = m["segments"]
+            lines.append(f"segment drift t_rel {seg['t_rel_pct']:.4f} %   r_rel {seg['r_rel_deg_per_100m']:.4f} "
+                         f"deg/100 m   (KITTI: {seg['count']} segments of {format_lengths(seg['lengths_m'])} m)")
     if summary.map_metrics:
         mm = summary.map_metrics
         lines.append(f"map accuracy {mm['accuracy_mean_m']:.4f} m (mean), completeness "
@@ -48,20 +67,11 @@ def format_summary(summary) -> str:
 def run(args) -> int:
     from omnivo.vo.run import run_sequence
 
-    viewer = None
-    if args.rerun:
-        from omnivo.io.sequence import open_sequence
-
-        viewer = attach_rerun(args.rerun, ground_truth=open_sequence(args.sequence).gt_poses)
-
-    def on_finish(run_result, files):
-        if viewer is not None:
-            viewer.log_final(run_result, mesh=files.get("map_mesh"))
-
+    viewer = attach_rerun(args.rerun)
     try:
         summary = run_sequence(args.sequence, args.out, stereo=args.stereo, config_path=args.config,
                                max_frames=args.max_frames, build_map=False if args.no_map else None,
-                               progress=not args.quiet, on_frame=viewer, on_finish=on_finish)
+                               progress=not args.quiet, observer=viewer)
     finally:
         if viewer is not None:
             viewer.close()

@@ -13,6 +13,7 @@ import pytest
 from omnivo.cli import demo
 from omnivo.cli.main import main
 from omnivo.errors import SequenceError
+from omnivo.synth.sequence import SequenceConfig, generate_sequence
 
 FRAMES = 3
 SEED = 1
@@ -39,19 +40,30 @@ def test_bad_rerun_mode_fails_before_running(tmp_path, capsys):
     assert not (tmp_path / "out").exists()
 
 
+def test_max_frames_below_one_is_one_line(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "out"), "--max-frames", "-3"]) == 2
+    assert capsys.readouterr().err.splitlines() == ["omnivo: error: --max-frames '-3': must be at least 1"]
+    assert not (tmp_path / "out").exists()
+
+
+def test_out_is_an_existing_file(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.write_text("")
+    assert main(["demo", "--out", str(out)]) == 2
+    assert capsys.readouterr().err.splitlines() == [f"omnivo: error: --out {out}: an existing file, not a folder"]
+
+
 @pytest.fixture(scope="module")
 def tiny_sequence(tmp_path_factory):
     """A 3-frame rendered indoor sequence at the default 512 × 256 (the synthetic world, ~3 s)."""
-    synth = pytest.importorskip("omnivo.synth.sequence")
     root = tmp_path_factory.mktemp("seq") / "tiny"
-    synth.generate_sequence(root, synth.SequenceConfig(frames=FRAMES, seed=SEED, extras=False))
+    generate_sequence(root, SequenceConfig(frames=FRAMES, seed=SEED, extras=False))
     return root
 
 
 @pytest.fixture(scope="module")
 def demo_run(tiny_sequence, tmp_path_factory):
     """``omnivo demo`` on the tiny sequence with a saved rerun recording → (status, out, rrd, stdout)."""
-    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there")
     out = tmp_path_factory.mktemp("demo") / "out"
     rrd = out / "live.rrd"
     argv = ["demo", "--sequence", str(tiny_sequence), "--out", str(out), "--rerun", f"save:{rrd}"]
@@ -60,6 +72,7 @@ def demo_run(tiny_sequence, tmp_path_factory):
     return status, out, rrd, stdout.getvalue()
 
 
+@pytest.mark.slow  # end to end: omnivo demo
 class TestDemoRun:
     def test_status_and_run_outputs(self, demo_run):
         status, out, _, _ = demo_run
@@ -74,8 +87,8 @@ class TestDemoRun:
         report = out / demo.REPORT_DIR
         metrics = json.loads((report / "metrics.json").read_text())
         run_metrics = json.loads((out / "run.json").read_text())["metrics"]
-        for key in ("rte_m", "rre_deg", "ate_m"):
-            assert metrics[key]["rmse"] == pytest.approx(run_metrics[key]["rmse"], rel=1e-9, abs=1e-12)
+        for key in ("rte_m", "rre_deg", "rpe_full", "ate_m"):  # the run's own metrics, not a second evaluation
+            assert metrics[key] == run_metrics[key] and metrics[key]["rmse"] > 0
         assert metrics["matched_poses"] == FRAMES
         assert (report / "report.md").is_file()
         assert {p.name for p in report.glob("*.png")} >= {"trajectory_top.png", "relative_errors.png"}
@@ -88,6 +101,7 @@ class TestDemoRun:
         assert f"{run_json['tracking_fps']:.1f} fps tracking" in stdout
         assert f"RTE {metrics['rte_m']['rmse']:.4f} m/frame" in stdout
         assert f"RRE {metrics['rre_deg']['rmse']:.4f} deg/frame" in stdout
+        assert f"RPE {metrics['rpe_full']['rmse']:.4f}," in stdout
         assert f"ATE {metrics['ate_m']['rmse']:.4f} m" in stdout
         assert str(out / demo.REPORT_DIR / "report.md") in stdout and str(rrd) in stdout
 
@@ -109,9 +123,9 @@ class TestDemoRun:
         assert any(s.shape == optimised.shape and np.allclose(s, optimised, atol=1e-6) for s in last)
 
 
+@pytest.mark.slow  # end to end: the demo without ground truth
 def test_no_ground_truth_no_report(tiny_sequence, tmp_path):
     """Without groundtruth.tum: the run outputs and a line saying why there is no evaluation."""
-    pytest.importorskip("omnivo.vo.run", reason="the odometry (omnivo.vo.run) is not there")
     seq = tmp_path / "nogt"
     shutil.copytree(tiny_sequence, seq, ignore=shutil.ignore_patterns("groundtruth.tum", "depth", "scene.ply"))
     result = demo.run_demo(tmp_path / "out", max_frames=2, sequence=seq)

@@ -33,7 +33,7 @@ from omnivo.versions import KEY_PACKAGES
 
 from dist_helpers import PYPROJECT, ROOT, run
 
-pytestmark = pytest.mark.wheel
+pytestmark = [pytest.mark.wheel, pytest.mark.slow]  # make test-wheel; and not in -m 'not slow'
 
 PACKAGE = "omnivo"
 DIST_INFO = f"omnivo-{__version__}.dist-info"

@@ -13,30 +13,36 @@ from omnivo.stereo.base import MAX_CACHED_GEOMETRIES, RigGeometry, StereoResult
 
 class TestRegistry:
     def test_builtins_available(self):
-        assert {"sgbm", "cubemap"} <= set(stereo.available())
+        assert {"sgbm", "cubemap", "hos", "gt"} <= set(stereo.available())
+        assert set(IMAGE_BACKENDS) == set(stereo.available()) - {"gt"}
 
     def test_unknown_backend_names_the_choices(self):
         with pytest.raises(ConfigError, match="unknown stereo backend 'nope'.*sgbm"):
             stereo.load("nope")
 
     def test_unknown_config_key_is_named(self):
-        with pytest.raises(ConfigError, match="unknown sgbm config key 'blocksize'"):
+        with pytest.raises(ConfigError, match="sgbm config: unknown key 'blocksize'"):
             stereo.load("sgbm", blocksize=5)
 
     def test_wrong_type_and_range_are_named(self):
-        with pytest.raises(ConfigError, match="'block_size'"):
+        with pytest.raises(ConfigError, match="sgbm config.block_size: expected an integer, got 2.5"):
             stereo.load("sgbm", block_size=2.5)
-        with pytest.raises(ConfigError, match="'block_size'"):
+        with pytest.raises(ConfigError, match="sgbm config.block_size: must be odd"):
             stereo.load("sgbm", block_size=4)
-        with pytest.raises(ConfigError, match="'min_depth'"):
+        with pytest.raises(ConfigError, match="sgbm config.min_depth: must be > 0"):
             stereo.load("sgbm", min_depth=-1.0)
-        with pytest.raises(ConfigError, match="'mode'"):
+        with pytest.raises(ConfigError, match="sgbm config.mode: expected one of"):
             stereo.load("sgbm", mode="fast")
+        with pytest.raises(ConfigError, match="sgbm config.block_size: expected a number, got '5'"):
+            stereo.load("sgbm", block_size="5")
 
     def test_config_values_are_applied_and_coerced(self):
         m = stereo.load("sgbm", min_depth=1, block_size=7.0)
         assert m.config.min_depth == 1.0 and isinstance(m.config.min_depth, float)
         assert m.config.block_size == 7 and isinstance(m.config.block_size, int)
+        m = stereo.load("sgbm", min_depth=np.float32(0.5), block_size=np.int64(9), gain_normalise=np.bool_(False))
+        assert (m.config.min_depth, m.config.block_size, m.config.gain_normalise) == (0.5, 9, False)
+        assert type(m.config.block_size) is int and type(m.config.gain_normalise) is bool
 
     def test_register_refuses_a_second_class_under_a_taken_name(self):
         with pytest.raises(ValueError, match="already registered"):
@@ -113,13 +119,14 @@ CONTRACT_MEDIAN_ERROR_PX = {"hos": 2.0}
 `hos` checkpoint is the under-trained CPU `tiny` (README: 37 min of training): 1.26 px here."""
 
 
-def _image_backend(name: str) -> None:
-    """Skip oracle backends that work on whole frames (``from_frame``, e.g. the odometry's ``gt``)."""
-    if hasattr(stereo.backend_class(name), "from_frame"):
-        pytest.skip(f"'{name}' is a frame oracle, not an image matcher (tested with its owner)")
+IMAGE_BACKENDS = [name for name in stereo.available() if not hasattr(stereo.backend_class(name), "from_frame")]
+"""The backends that match image pairs: not the frame oracles (``from_frame``: ``gt``, test_gt_depth.py)."""
+SLOW_BACKENDS = {"hos"}
+"""Backends whose contract tests run a network at full size (about 35 s on 2 cores): marked slow."""
 
 
-@pytest.mark.parametrize("name", stereo.available())
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW_BACKENDS else n
+                                  for n in IMAGE_BACKENDS])
 class TestContract:
     """Shapes, dtypes, units and invalid marking of every registered backend."""
 
@@ -133,7 +140,6 @@ class TestContract:
             pytest.skip(f"'{name}': {reason}")
 
     def test_result_contract(self, name, room_pair):
-        _image_backend(name)
         from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 
         top, bottom, _, gt, calib = room_pair
@@ -154,7 +160,6 @@ class TestContract:
         assert np.median(np.abs(r.disparity - gt)[r.valid]) < CONTRACT_MEDIAN_ERROR_PX.get(name, 0.5)
 
     def test_tables_cached_per_geometry(self, name, room_pair):
-        _image_backend(name)
         top, bottom, _, _, calib = room_pair
         m = stereo.load(name)
         m(top, bottom, calib)

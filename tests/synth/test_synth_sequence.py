@@ -8,10 +8,11 @@ import pytest
 from omnivo.cli.demo import sample_sequence_path
 from omnivo.errors import InputError
 from omnivo.geometry.erp import ray_grid
+from omnivo.geometry.poses import euler_rig_rotation
 from omnivo.io.images import read_rgb
 from omnivo.io.sequence import open_sequence
 from omnivo.synth.sequence import (META_FILE, SequenceConfig, config_from_settings, encode_jpeg,
-                                   generate_sequence, plan_sequence, render_frame)
+                                   generate_sequence, plan_sequence, render_frame, rig_extrinsics)
 
 from synth_helpers import small
 
@@ -72,6 +73,59 @@ class TestSequence:
     def test_bad_settings(self, tmp_path, change, message):
         with pytest.raises(InputError, match=message):
             generate_sequence(tmp_path / "x", SequenceConfig(**{**CFG.__dict__, **change}))
+
+
+class TestNonIdealRig:
+    CFG = SequenceConfig(frames=2, layout="indoor", seed=3, baseline=0.25, extras=True, render=small(48),
+                         top_rotation_deg=(1.0, -2.0, 0.5), top_offset_m=(0.02, -0.01))
+
+    def test_calib_carries_the_true_extrinsics(self, tmp_path):
+        generate_sequence(tmp_path / "r", self.CFG)
+        R, t = open_sequence(tmp_path / "r").calib.extrinsics()
+        R_true, t_true = rig_extrinsics(self.CFG)
+        np.testing.assert_allclose(R, euler_rig_rotation(1.0, -2.0, 0.5), atol=1e-15)
+        np.testing.assert_allclose(t, t_true, atol=1e-15)
+        assert np.linalg.norm(t) == pytest.approx(0.25) and t[0] == 0.02 and t[2] == -0.01
+        # gt disparity is only defined for the ideal (rectified) pair
+        assert not (tmp_path / "r" / "gt_disparity").exists() and (tmp_path / "r" / "normals").is_dir()
+        meta = json.loads((tmp_path / "r" / META_FILE).read_text())
+        assert config_from_settings(meta["settings"]) == self.CFG
+
+    def test_ideal_rig_has_no_extrinsics(self):
+        assert rig_extrinsics(CFG) is None
+
+    def test_offset_must_stay_small(self, tmp_path):
+        cfg = SequenceConfig(**{**self.CFG.__dict__, "top_offset_m": (0.1, 0.1)})
+        with pytest.raises(InputError, match="--top-offset"):
+            generate_sequence(tmp_path / "x", cfg)
+
+
+class TestRigBodyAndExposure:
+    CFG = SequenceConfig(frames=3, layout="indoor", seed=3, baseline=0.25, extras=False, render=small(48),
+                         body_cap_deg=25.0, exposure_jitter=0.2)
+
+    def test_body_cap_is_static_and_masked(self, tmp_path):
+        generate_sequence(tmp_path / "b", self.CFG)
+        seq = open_sequence(tmp_path / "b")
+        assert seq.has_masks
+        for camera, rows in (("bottom", slice(0, 2)), ("top", slice(-2, None))):
+            hidden = ~seq.masks[camera]
+            assert hidden[rows].all() and not hidden[10:14].any()  # the zenith / nadir, not the horizon
+            # the body's pixels barely change while the rig moves (only noise and exposure)
+            a, b = (getattr(seq[i], camera).astype(float) for i in (0, 2))
+            inner = hidden & np.roll(hidden, 2, axis=0) & np.roll(hidden, -2, axis=0)
+            assert np.abs(a - b)[inner].mean() < 12 and np.abs(a - b)[~hidden].mean() > 2 * np.abs(a - b)[inner].mean()
+        depth = seq[1].depth_gt  # the scene behind the body is not seen: no ground-truth depth there
+        assert (depth[:2] == 0).all() and (depth[seq.masks["bottom"]] > 0).mean() > 0.9
+
+    def test_exposure_changes_per_frame_and_camera(self, tmp_path):
+        plan = plan_sequence(self.CFG)
+        locked = SequenceConfig(**{**self.CFG.__dict__, "exposure_jitter": 0.0})
+        means = [[render_frame(c, plan, i)[k].mean() for k in ("top", "bottom")] for c in (self.CFG, locked)
+                 for i in (0, 1)]
+        ratios = np.array(means[:2]) / np.array(means[2:])
+        assert np.abs(ratios - 1).max() > 0.03 and np.abs(ratios - 1).max() < 0.25
+        assert abs(ratios[0, 0] - ratios[0, 1]) > 1e-3  # cameras differ
 
 
 def test_sample_first_frame_regenerates():

@@ -12,8 +12,6 @@ from omnivo.errors import InputError
 from omnivo.geometry.poses import make_pose, exp_so3
 from omnivo.viz import rerun_view as rv
 
-pytest.importorskip("rerun")
-
 H, W, FACE = 32, 64, 16
 NUM_FRAMES = 4
 NUM_MATCHES = 40
@@ -109,7 +107,8 @@ def fake_views(rng, count=NUM_FRAMES, gt_offset=None):
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory):
     """Four frames and a final mesh saved to an .rrd; returns (views, content)."""
-    o3d = pytest.importorskip("open3d")
+    import open3d as o3d
+
     path = tmp_path_factory.mktemp("rrd") / "sub" / "run.rrd"
     views = fake_views(np.random.default_rng(0))
     mesh = o3d.geometry.TriangleMesh.create_box(1.0, 2.0, 3.0)
@@ -125,14 +124,16 @@ def recording(tmp_path_factory):
 class TestParseMode:
     @pytest.mark.parametrize("mode, expected", [
         ("spawn", rv.RerunMode("spawn")),
-        ("serve", rv.RerunMode("serve")),
-        ("serve:9877", rv.RerunMode("serve", port=9877)),
+        ("serve", rv.RerunMode("serve", serve=rv.ServeAddress("127.0.0.1", 9090, 9876))),
+        ("serve:9877", rv.RerunMode("serve", serve=rv.ServeAddress("127.0.0.1", 9877, 9876))),
+        ("serve:0.0.0.0:9000,9001", rv.RerunMode("serve", serve=rv.ServeAddress("0.0.0.0", 9000, 9001))),
         ("save:out/run.rrd", rv.RerunMode("save", path=rv.Path("out/run.rrd"))),
     ])
     def test_valid(self, mode, expected):
         assert rv.parse_mode(mode) == expected
 
-    @pytest.mark.parametrize("mode", ["", "save", "save:", "save:run.txt", "save:.rrd", "serve:http", "spawn:1", "web"])
+    @pytest.mark.parametrize("mode", ["", "save", "save:", "save:run.txt", "save:.rrd", "serve:http", "serve:9090,9090",
+                                      "serve:9876", "spawn:1", "web"])
     def test_invalid_names_argument(self, mode):
         with pytest.raises(InputError, match="--rerun"):
             rv.parse_mode(mode)
@@ -260,11 +261,11 @@ class TestLogger:
 
     def test_serve_on_a_busy_port(self):
         with socket.socket() as busy:
-            busy.bind(("0.0.0.0", 0))
+            busy.bind(("127.0.0.1", 0))
             busy.listen()
             port = busy.getsockname()[1]
-            with pytest.raises(InputError, match=f"--rerun serve: the gRPC port {port} is not free"):
-                rv.RerunLogger(f"serve:{port}")
+            with pytest.raises(InputError, match=f"--rerun serve: the web viewer port {port} is not free"):
+                rv.RerunLogger(f"serve:{port},{port ^ 1}")
 
     def test_unknown_frame_type(self, tmp_path):
         with rv.RerunLogger(f"save:{tmp_path / 'u.rrd'}") as logger:
@@ -297,11 +298,11 @@ class TestLogger:
 
 
 class TestFrameResultAdapter:
-    """frame_view on the tracker's real FrameResult (skipped when omnivo.vo is not there)."""
+    """frame_view on the tracker's real FrameResult."""
 
     def make_result(self, rng):
-        odometry = pytest.importorskip("omnivo.vo.odometry")
         from omnivo.stereo import StereoResult
+        from omnivo.vo import odometry
         from omnivo.vo.matching import Matches
 
         m = 10
@@ -313,7 +314,7 @@ class TestFrameResultAdapter:
                               valid=np.ones((H, W), bool))
         T_world_kf = make_pose(np.eye(3), np.array([1.0, 0.0, 0.0]))
         return odometry.FrameResult(
-            index=3, name="000003", timestamp=0.3, status=odometry.STATUS_LOST, is_keyframe=False, keyframe_index=1,
+            index=3, name="000003", timestamp=0.3, status=odometry.FrameStatus.LOST, is_keyframe=False, keyframe_index=1,
             T_world_cam=np.eye(4), T_world_cam_gt=T_world_kf, top=np.zeros((H, W, 3), np.uint8), bottom=np.zeros((H, W, 3), np.uint8),
             stereo=stereo, faces=np.zeros((6, FACE, FACE), np.uint8), keyframe_faces=np.zeros((6, FACE, FACE), np.uint8),
             matches=matches, match_inliers=np.arange(m) < 6, keyframe_T_world_cam=T_world_kf,

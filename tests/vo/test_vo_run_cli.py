@@ -10,6 +10,8 @@ from omnivo.io.trajectory import read_tum
 
 from vo_scene import BoxRoom, smooth_trajectory, write_sequence
 
+pytestmark = pytest.mark.slow  # end to end: omnivo run on a rendered sequence (skipped by `pytest -m "not slow"`)
+
 FRAMES = 10
 
 
@@ -41,7 +43,8 @@ class TestRun:
         assert len((out / "trajectory_kitti.txt").read_text().splitlines()) == FRAMES
         run = json.loads((out / "run.json").read_text())
         assert run["frames"] == FRAMES and run["lost"] == 0 and run["config"]["stereo"] == "gt"
-        assert {"rte_m", "rre_deg", "ate_m"} <= set(run["metrics"])
+        assert {"rte_m", "rre_deg", "rpe_full", "ate_m"} <= set(run["metrics"])
+        assert "segments" not in run["metrics"]  # a few metres of path, KITTI's lengths are 100–800 m
         assert run["metrics"]["rte_m"]["rmse"] < 0.003
         assert run["map_metrics"]["accuracy_mean_m"] < 0.01
         assert run["map_metrics"]["completeness_visible"] > 0.15  # far walls: depth σ too large at 128 rows
@@ -51,7 +54,7 @@ class TestRun:
         assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "gt", "--max-frames", "4",
                      "--no-map"]) == 0
         text = capsys.readouterr().out
-        assert "RTE" in text and "RRE" in text and "ATE" in text
+        assert "RTE" in text and "RRE" in text and "RPE" in text and "ATE" in text
         assert len((tmp_path / "o" / "frames.jsonl").read_text().splitlines()) == 4
         assert not (tmp_path / "o" / "map_mesh.ply").exists()
 
@@ -65,6 +68,22 @@ class TestRun:
     def test_bad_sequence(self, tmp_path, capsys):
         assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
+
+    def test_out_is_an_existing_file(self, seq, tmp_path, capsys):
+        out = tmp_path / "taken"
+        out.write_text("not a folder")
+        assert main(["run", str(seq), "--out", str(out), "--stereo", "gt", "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"omnivo: error: --out {out}: an existing file, not a folder"]
+        assert out.read_text() == "not a folder"
+
+    @pytest.mark.parametrize("value, problem", [("-3", "must be at least 1"), ("0", "must be at least 1"),
+                                                ("2.5", "expected a whole number of frames")])
+    def test_max_frames_below_one_or_not_a_number(self, seq, tmp_path, capsys, value, problem):
+        assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--max-frames", value, "--quiet"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert err == [f"omnivo: error: --max-frames {value!r}: {problem}"]
+        assert not (tmp_path / "o").exists()
 
     def test_unknown_stereo_backend(self, seq, tmp_path, capsys):
         assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "nope", "--quiet"]) == 2
@@ -109,8 +128,9 @@ class TestPrefetch:
     @pytest.mark.parametrize("overlap", [True, False])  # stereo in its own thread, or between the reads
     def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
                                                                    monkeypatch):
-        from omnivo.vo.gt_depth import GroundTruthDepth
-        from omnivo.vo.run import READ_AHEAD, run_sequence
+        from omnivo.stereo.gt_depth import GroundTruthDepth
+        from omnivo.vo.run import run_sequence
+        from omnivo.vo.stream import READ_AHEAD
 
         assert READ_AHEAD >= 2
         monkeypatch.setattr(GroundTruthDepth, "overlaps_tracking", overlap)
@@ -122,3 +142,55 @@ class TestPrefetch:
         assert a.metrics is None and len(a.poses) == frames
         assert [r["index"] for r in map(json.loads, (tmp_path / "a" / "frames.jsonl").read_text().splitlines())] \
             == list(range(frames))
+
+
+class TestObserver:
+    def test_start_every_frame_finish_and_the_callers_config_untouched(self, seq, tmp_path):
+        from omnivo.vo.config import load_config
+        from omnivo.vo.run import run_sequence
+
+        calls = []
+
+        class Recorder:
+            def on_start(self, sequence):
+                calls.append(("start", len(sequence), sequence.gt_poses.shape))
+
+            def on_frame(self, result):
+                calls.append(("frame", result.index, str(result.status)))
+
+            def on_finish(self, summary):
+                calls.append(("finish", summary.frames, sorted(summary.files)))
+
+        cfg = load_config()
+        summary = run_sequence(seq, tmp_path / "o", stereo="gt", config=cfg, build_map=False, progress=False,
+                               max_frames=3, evaluate=False, observer=Recorder())
+        assert calls == [("start", FRAMES, (FRAMES, 4, 4)), ("frame", 0, "init"), ("frame", 1, "tracked"),
+                         ("frame", 2, "tracked"),
+                         ("finish", 3, ["frames", "run_json", "trajectory_kitti", "trajectory_tum"])]
+        assert (cfg.stereo, cfg.map.enabled) == ("sgbm", True)  # the overrides went into a copy
+        run = json.loads((tmp_path / "o" / "run.json").read_text())
+        assert (run["config"]["stereo"], run["config"]["map"]["enabled"]) == ("gt", False)
+        assert summary.evaluation is None
+
+    def test_ctrl_c_mid_run_still_writes_and_finishes(self, seq, tmp_path):
+        from omnivo.vo.run import run_sequence
+
+        finished = []
+
+        class CtrlC:
+            def on_start(self, sequence):
+                pass
+
+            def on_frame(self, result):
+                if result.index == 3:
+                    raise KeyboardInterrupt
+
+            def on_finish(self, summary):
+                finished.append(summary.frames)
+
+        with pytest.raises(KeyboardInterrupt):
+            run_sequence(seq, tmp_path / "o", stereo="gt", progress=False, observer=CtrlC())
+        assert finished == [4]
+        run = json.loads((tmp_path / "o" / "run.json").read_text())
+        assert run["interrupted"] is True and run["frames"] == 4 and run["map"] is None
+        assert len(read_tum(tmp_path / "o" / "trajectory.tum")[0]) == 4
