@@ -9,8 +9,8 @@ from pathlib import Path
 import omnivo
 
 ROOT = Path(omnivo.__file__).resolve().parent
-ORDER = ("errors", "config", "geometry", "io", "eval", "synth", "nets", "stereo", "calib", "mapping", "vo", "viz",
-         "train", "cli")
+ORDER = ("errors", "versions", "config", "geometry", "io", "eval", "synth", "nets", "stereo", "calib", "mapping",
+         "vo", "viz", "train", "cli")
 """Bottom first: a package may import only packages to its left."""
 
 

@@ -18,18 +18,15 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import platform
 import time
 from contextlib import closing
 from dataclasses import dataclass, field
-from importlib import metadata
 from pathlib import Path
 from typing import Protocol
 
 import numpy as np
 
 import omnivo.stereo
-from omnivo import __version__
 from omnivo.errors import InputError, OmnivoError, SequenceError
 from omnivo.eval.trajectory import TrajectoryMetrics, evaluate
 from omnivo.geometry.poses import pose_to_quat
@@ -37,12 +34,12 @@ from omnivo.io.sequence import Sequence, open_sequence
 from omnivo.io.trajectory import write_kitti, write_tum
 from omnivo.mapping.map_eval import alignment_from_poses, evaluate_map, read_scene
 from omnivo.mapping.tsdf import TsdfMap, write_map
+from omnivo.versions import versions
 
 from .config import OdometryConfig, load_config
 from .odometry import FrameResult, Odometry, RunResult
 from .stream import StreamedFrame, read_ahead
 
-VERSIONED_PACKAGES = ("numpy", "opencv-python-headless", "gtsam", "open3d", "evo", "scipy")
 FRAMES_FILE = "frames.jsonl"
 TRAJECTORY_TUM = "trajectory.tum"
 TRAJECTORY_KITTI = "trajectory_kitti.txt"
@@ -80,16 +77,6 @@ class RunSummary:
     @property
     def timestamps(self) -> np.ndarray:
         return self.run.timestamps
-
-
-def _versions() -> dict:
-    out = {"omnivo": __version__, "python": platform.python_version()}
-    for pkg in VERSIONED_PACKAGES:
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = None
-    return out
 
 
 def _frame_line(result: FrameResult) -> str:
@@ -278,7 +265,7 @@ def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluat
         tracking_fps=frames / t_track if t_track > 0 else 0.0, end_to_end_fps=frames / wall if wall > 0 else 0.0,
         metrics=metrics, map_metrics=map_metrics, files=files, run=run, evaluation=evaluation)
     doc = {
-        "sequence": str(seq.root), "config": cfg.to_dict(), "versions": _versions(),
+        "sequence": str(seq.root), "config": cfg.to_dict(), "versions": versions(),
         "frames": frames, "frames_in_sequence": len(seq), "lost": run.num_lost, "lost_frames":
         [int(i) for i, s in zip(run.indices, run.statuses) if s == "lost"], "keyframes": run.keyframes,
         "edges": run.num_edges, "timings_s": {k: round(v, 4) for k, v in run.timings.items()},
