@@ -113,12 +113,12 @@ def pose_error(T_est: np.ndarray, T_true: np.ndarray) -> tuple[float, float]:
     return float(np.linalg.norm(E[:3, 3])), float(np.degrees(rotation_angle(E[:3, :3])))
 
 
-def _align_pair(ref_rays, cur_rays, s_ref, s_cur, calib, cfg, T_init):
+def _align_pair(ref_rays, cur_rays, s_ref, s_cur, rig, cfg, T_init):
     from omnivo.vo.alignment import align
     from omnivo.vo.lifting import lift
 
-    a = lift(ref_rays, s_ref.depth, s_ref.uncertainty, calib.baseline, cfg.lifting, calib.fov_deg)
-    b = lift(cur_rays, s_cur.depth, s_cur.uncertainty, calib.baseline, cfg.lifting, calib.fov_deg)
+    a = lift(ref_rays, s_ref.depth, s_ref.uncertainty, rig, cfg.lifting)
+    b = lift(cur_rays, s_cur.depth, s_cur.uncertainty, rig, cfg.lifting)
     ok = a.valid & b.valid
     res = align(b.points[ok], a.points[ok], b.covariances[ok], a.covariances[ok], cfg.alignment, T_init)
     return res.T_dst_src if res.success else None
@@ -155,12 +155,12 @@ def measure_sequence(seq_path: Path, cfg, pairs: int, noise: list[float]) -> dic
         end /= np.linalg.norm(end, axis=1, keepdims=True)
         errors.append(angle_px(m.rays_tgt[hit], end[hit], w))
         edge.append(near_depth_edge(m.rays_ref[hit], f0.depth_gt))
-        s0, s1 = oracle.from_frame(f0, seq.calib), oracle.from_frame(f1, seq.calib)
+        s0, s1 = oracle.from_frame(f0, seq.rig), oracle.from_frame(f1, seq.rig)
         targets = {"actual": m.rays_tgt, "exact": end}
         targets.update({f"exact+{s:g}px": perturb(end, s, w, rng) for s in noise})
         for name, tgt in targets.items():
             sel = hit if name != "actual" else np.ones(len(tgt), bool)
-            T = _align_pair(m.rays_ref[sel], tgt[sel], s0, s1, seq.calib, cfg, np.eye(4))
+            T = _align_pair(m.rays_ref[sel], tgt[sel], s0, s1, seq.rig, cfg, np.eye(4))
             if T is not None:
                 rows[name].append(pose_error(T, T_true))
     e, near = np.concatenate(errors), np.concatenate(edge)

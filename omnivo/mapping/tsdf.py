@@ -87,12 +87,15 @@ class MapStats:
 class TsdfMap:
     """Collects keyframes (``add``) and fuses them into a TSDF (``build``).
 
-    cfg: :class:`MapConfig`; erp_height, erp_width, fov_deg: the images; baseline (m).
+    cfg: :class:`MapConfig`; rig: the :class:`~omnivo.geometry.rig.Rig` (image size, field of view,
+    baseline) of the keyframes' depth.
     """
 
-    def __init__(self, cfg: MapConfig, erp_height: int, erp_width: int, baseline: float, fov_deg=None):
+    def __init__(self, cfg: MapConfig, rig):
         self.cfg = cfg
-        self.baseline, self.fov_deg = float(baseline), fov_deg
+        erp_height, erp_width = rig.height, rig.width
+        self.baseline, self.fov_deg = float(rig.baseline), rig.fov_deg
+        fov_deg = self.fov_deg
         cube = CubemapConfig(face_size=map_face_size(erp_width, cfg.face_size), fov_deg=MAP_FACE_FOV_DEG)
         self.projector = CubemapProjector(cube, erp_height, erp_width, fov_deg)
         # z-depth of a face pixel = radial depth × cos(angle to the face axis)

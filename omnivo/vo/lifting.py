@@ -97,10 +97,13 @@ def ray_covariances(rays: np.ndarray, sigma_along: np.ndarray, sigma_across: np.
     return a * rr + c * (np.eye(3) - rr)
 
 
-def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, baseline: float,
-         cfg: LiftingConfig = LiftingConfig(), fov_deg=None) -> LiftedPoints:
-    """Lift unit rays (N, 3) with an ERP depth map (H, W) and its disparity σ map (H, W) px."""
+def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, rig,
+         cfg: LiftingConfig = LiftingConfig()) -> LiftedPoints:
+    """Lift unit rays (N, 3) with an ERP depth map (H, W) and its disparity σ map (H, W) px.
+
+    rig: the :class:`~omnivo.geometry.rig.Rig` (its ``baseline`` and ``fov_deg``)."""
     rays = np.asarray(rays, dtype=np.float64)
+    baseline, fov_deg = rig.baseline, rig.fov_deg
     r, s_d, ok = sample_depth(rays, depth, disparity_sigma, fov_deg, baseline, cfg.edge_noise_sigmas,
                               cfg.min_disparity_sigma_px)
     ok &= (r >= cfg.min_depth_m) & (r <= cfg.max_depth_m)

@@ -193,8 +193,8 @@ class Odometry:
         photo = None
         if self.cfg.photometric.enabled:
             with timer("photometric"):
-                photo = prepare_frame(bottom, stereo, self.rig.baseline, self.cfg.photometric,
-                                      self.rig.fov_deg, self.cfg.lifting.min_disparity_sigma_px, self._photo_tables)
+                photo = prepare_frame(bottom, stereo, self.rig, self.cfg.photometric,
+                                      self.cfg.lifting.min_disparity_sigma_px, self._photo_tables)
         return TrackedView(frame.index, view, stereo, lifted, photo), top, bottom
 
     def stereo_of(self, frame) -> StereoResult:
@@ -203,7 +203,7 @@ class Odometry:
         return frame_stereo(self.stereo, frame, self.rig)
 
     def _lift(self, rays, stereo: StereoResult):
-        return lift(rays, stereo.depth, stereo.uncertainty, self.rig.baseline, self.cfg.lifting, self.rig.fov_deg)
+        return lift(rays, stereo.depth, stereo.uncertainty, self.rig, self.cfg.lifting)
 
     def _textured(self, view: TrackedView) -> bool:
         return (view.view.num_keypoints >= self.cfg.matching.min_keypoints
@@ -223,8 +223,7 @@ class Odometry:
         photo = None
         if res.success and ref.photo is not None and cur.photo is not None:
             with timer("photometric"):
-                photo = refine(ref.photo, cur.photo, res.T_dst_src, self.cfg.photometric, self.rig.fov_deg,
-                               res.covariance)
+                photo = refine(ref.photo, cur.photo, res.T_dst_src, self.cfg.photometric, res.covariance)
             if photo.success:
                 res.T_dst_src, res.covariance = photo.T_dst_src, photo.covariance
         return Edge(ref.index, m, ok, res, photo)

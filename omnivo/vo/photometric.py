@@ -50,7 +50,8 @@ class PhotometricFrame:
     stack: (H, W, 3) float32 ERP maps (grey I, ∂I/∂u, ∂I/∂v) sampled when the frame is the target;
     points: (N, 3) selected pixels lifted with the frame's depth, rays: (N, 3) their unit rays,
     intensity: (N,) their grey values, depth_sigma: (N,) their σ_r (m), used when it is the reference;
-    valid: (H, W) bool mask of the image (None = every pixel), used when it is the target.
+    valid: (H, W) bool mask of the image (None = every pixel), used when it is the target;
+    fov_deg: the image's field of view (None = full sphere).
     """
 
     stack: np.ndarray
@@ -59,6 +60,7 @@ class PhotometricFrame:
     intensity: np.ndarray
     depth_sigma: np.ndarray
     valid: np.ndarray | None = None
+    fov_deg: tuple[float, float, float, float] | None = None
 
     @property
     def num_points(self) -> int:
@@ -162,13 +164,15 @@ class PixelTables:
             self.lat_ok = self.lat_ok & self.valid
 
 
-def prepare_frame(rgb: np.ndarray, stereo, baseline: float, cfg: PhotometricConfig, fov_deg=None,
-                  min_disparity_sigma_px: float = 0.0, tables: PixelTables | None = None) -> PhotometricFrame:
+def prepare_frame(rgb: np.ndarray, stereo, rig, cfg: PhotometricConfig, min_disparity_sigma_px: float = 0.0,
+                  tables: PixelTables | None = None) -> PhotometricFrame:
     """The image stack and the selected, lifted pixels of one frame.
 
-    rgb: (H, W, 3) bottom image; stereo: its :class:`~omnivo.stereo.StereoResult`; tables: the
-    image size's :class:`PixelTables` (built here when None).
+    rgb: (H, W, 3) bottom image; stereo: its :class:`~omnivo.stereo.StereoResult`; rig: the
+    :class:`~omnivo.geometry.rig.Rig` (``baseline``, ``fov_deg``); tables: the image size's
+    :class:`PixelTables` (built here when None; the rig's mask is the caller's to put in).
     """
+    baseline, fov_deg = rig.baseline, rig.fov_deg
     stack = image_stack(rgb, cfg.blur_sigma_px, is_full_sphere(fov_deg))
     h, w = stack.shape[:2]
     if tables is None or tables.shape != (h, w):
@@ -185,7 +189,7 @@ def prepare_frame(rgb: np.ndarray, stereo, baseline: float, cfg: PhotometricConf
     keep = np.isfinite(s_r)
     rays, r, s_r = rays[keep], r[keep], s_r[keep]
     return PhotometricFrame(stack, rays * r[:, None], rays, stack[rows[keep], cols[keep], 0].astype(np.float64), s_r,
-                            tables.valid)
+                            tables.valid, fov_deg)
 
 
 def _linearise(T, gain, bias, ref: PhotometricFrame, cur: PhotometricFrame, fov_deg, wrap, max_lat):
@@ -250,8 +254,7 @@ def _tangent(T0: np.ndarray, T: np.ndarray) -> np.ndarray:
 
 
 def refine(ref: PhotometricFrame, cur: PhotometricFrame, T_ref_cur_init: np.ndarray,
-           cfg: PhotometricConfig = PhotometricConfig(), fov_deg=None,
-           prior_covariance: np.ndarray | None = None) -> PhotometricResult:
+           cfg: PhotometricConfig = PhotometricConfig(), prior_covariance: np.ndarray | None = None) -> PhotometricResult:
     """Refine ``T_ref_cur`` (4, 4) from the reference frame's pixels warped into the current image.
 
     prior_covariance: (6, 6) covariance of ``T_ref_cur_init`` (the 3D–3D alignment's): the
@@ -259,6 +262,7 @@ def refine(ref: PhotometricFrame, cur: PhotometricFrame, T_ref_cur_init: np.ndar
     fused, and the returned covariance is the fused one; None = the photometric cost alone.
     """
     T0 = np.asarray(T_ref_cur_init, dtype=np.float64)
+    fov_deg = cur.fov_deg
     fail = PhotometricResult(T0, np.full((6, 6), np.nan), False)
     wrap, max_lat = is_full_sphere(fov_deg), math.radians(cfg.max_abs_lat_deg + LAT_MARGIN_DEG)
     P = None

@@ -236,8 +236,7 @@ def _track_one(job: _Job, item: StreamedFrame, log, observer: RunObserver | None
     log.write(_frame_line(result) + "\n")
     if job.cfg.map.enabled and result.is_keyframe:
         if job.mapper is None:
-            h, w = result.bottom.shape[:2]
-            job.mapper = TsdfMap(job.cfg.map, h, w, job.seq.calib.baseline, job.seq.calib.fov_deg)
+            job.mapper = TsdfMap(job.cfg.map, job.seq.rig)
         job.mapper.add(result.index, result.bottom, result.stereo)
     if observer is not None:
         observer.on_frame(result)

@@ -3,6 +3,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnivo.geometry.rig import Rig
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
 from omnivo.mapping.tsdf import MapConfig, TsdfMap, filtered_depth, map_face_size
 from omnivo.stereo import StereoResult
@@ -40,7 +41,7 @@ class TestTsdfMap:
         room = BoxRoom(half_size=(4.0, 1.5, 5.0))
         poses = smooth_trajectory(20, speed=0.1)[::5]
         frames = render_frames(room, poses, H, W)
-        m = TsdfMap(MapConfig(voxel_size=0.04, max_depth_sigma_m=0.1), H, W, B)  # near, well-measured walls
+        m = TsdfMap(MapConfig(voxel_size=0.04, max_depth_sigma_m=0.1), Rig(H, W, B))  # near, well-measured walls
         for f in frames:
             m.add(f.index, f.bottom, gt_stereo(f.depth_gt))
         assert len(m) == len(frames)
@@ -55,7 +56,7 @@ class TestTsdfMap:
     def test_wrong_poses_give_a_wrong_map(self):
         room = BoxRoom(half_size=(4.0, 1.5, 5.0))
         f = render_frames(room, smooth_trajectory(1), H, W)[0]
-        m = TsdfMap(MapConfig(), H, W, B)
+        m = TsdfMap(MapConfig(), Rig(H, W, B))
         m.add(0, f.bottom, gt_stereo(f.depth_gt))
         shifted = f.pose_gt.copy()
         shifted[:3, 3] += [0.2, 0.2, 0.2]  # off every wall
@@ -66,5 +67,5 @@ class TestTsdfMap:
         assert map_face_size(512) == round(2 * 512 / np.pi) and map_face_size(512, 100) == 100
 
     def test_nothing_to_fuse(self):
-        mesh, cloud = TsdfMap(MapConfig(), H, W, B).build({})
+        mesh, cloud = TsdfMap(MapConfig(), Rig(H, W, B)).build({})
         assert len(mesh.vertices) == 0 and len(cloud.points) == 0

@@ -2,11 +2,13 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.erp import lat_range, ray_grid
+from omnivo.geometry.rig import Rig
 from omnivo.geometry.spherical_stereo import ddepth_ddisparity_px, depth_to_disparity_px
 from omnivo.vo.config import LiftingConfig
 from omnivo.vo.lifting import depth_sigma, lift, ray_covariances, sample_depth
 
 H, W, B = 64, 128, 0.2
+RIG = Rig(H, W, B)
 
 
 def sphere(radius):
@@ -88,8 +90,8 @@ class TestLift:
         depth = sphere(1.0)
         depth[:, : W // 2] = 12.0  # the far half of the sphere (x < 0)
         sigma = np.full((H, W), 0.05, np.float32)
-        on = lift(rays, depth, sigma, B, LiftingConfig(filter=True))
-        off = lift(rays, depth, sigma, B, LiftingConfig(filter=False))
+        on = lift(rays, depth, sigma, RIG, LiftingConfig(filter=True))
+        off = lift(rays, depth, sigma, RIG, LiftingConfig(filter=False))
         near = rays[:, 0] > 0.05
         far = rays[:, 0] < -0.05
         np.testing.assert_allclose(on.points[near & on.valid], rays[near & on.valid] * 1.0, rtol=1e-6)
@@ -100,13 +102,13 @@ class TestLift:
 
     def test_range_limits_apply_without_the_filter(self):
         rays = some_rays(np.random.default_rng(3), 20, 0.5)
-        res = lift(rays, sphere(0.05), np.full((H, W), 0.1), B, LiftingConfig(filter=False, min_depth_m=0.1))
+        res = lift(rays, sphere(0.05), np.full((H, W), 0.1), RIG, LiftingConfig(filter=False, min_depth_m=0.1))
         assert not res.valid.any() and res.invalid == 20
 
     def test_across_ray_sigma_is_the_match_angle(self):
         rays = np.array([[1.0, 0.0, 0.0]])
         cfg = LiftingConfig(match_sigma_px=0.5)
-        res = lift(rays, sphere(3.0), np.full((H, W), 0.2), B, cfg)
+        res = lift(rays, sphere(3.0), np.full((H, W), 0.2), RIG, cfg)
         across = 3.0 * 0.5 * lat_range(None) / H
         assert res.covariances[0, 1, 1] == pytest.approx(across ** 2)
         assert res.covariances[0, 0, 0] == pytest.approx(res.depth_sigma[0] ** 2)

@@ -4,6 +4,7 @@ import numpy as np
 
 from omnivo.geometry.erp import ray_to_pixel
 from omnivo.geometry.poses import euler_rig_rotation, exp_so3, make_pose
+from omnivo.geometry.rig import Rig
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
 from omnivo.stereo import StereoResult
 from omnivo.vo.config import FlowConfig, MatchingConfig, PhotometricConfig
@@ -14,6 +15,7 @@ from omnivo.vo.photometric import PixelTables, mask_margin_px, prepare_frame, re
 from vo_scene import BoxRoom
 
 H, W, B = 128, 256, 0.2
+RIG = Rig(H, W, B)
 
 
 def band_mask(lo: int, hi: int) -> np.ndarray:
@@ -61,15 +63,15 @@ def test_photometric_pixels_avoid_the_mask():
     img1, _, d1 = room.render(T_w0 @ T_01, H, W)
     cfg = PhotometricConfig()
     tables = PixelTables(H, W, None, cfg.max_abs_lat_deg, band_mask(100, 140), mask_margin_px(cfg.blur_sigma_px))
-    ref = prepare_frame(img0, stereo_of(d0), B, cfg, tables=tables)
-    cur = prepare_frame(img1, stereo_of(d1), B, cfg, tables=tables)
+    ref = prepare_frame(img0, stereo_of(d0), RIG, cfg, tables=tables)
+    cur = prepare_frame(img1, stereo_of(d1), RIG, cfg, tables=tables)
     u = erp_columns(ref.rays)
     margin = mask_margin_px(cfg.blur_sigma_px)
     assert len(u) > 300 and not ((u > 99.5 - margin) & (u < 139.5 + margin)).any()
     # masked target pixels are not used: painting the band white in the current image changes nothing
     painted = img1.copy()
     painted[:, 100:140] = 255
-    cur_painted = prepare_frame(painted, stereo_of(d1), B, cfg, tables=tables)
+    cur_painted = prepare_frame(painted, stereo_of(d1), RIG, cfg, tables=tables)
     a, b = refine(ref, cur, T_01, cfg), refine(ref, cur_painted, T_01, cfg)
     assert a.success and b.success
     np.testing.assert_allclose(a.T_dst_src, b.T_dst_src, atol=1e-9)

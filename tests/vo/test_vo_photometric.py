@@ -5,6 +5,7 @@ import pytest
 
 from omnivo.geometry.erp import ray_to_pixel
 from omnivo.geometry.poses import euler_rig_rotation, invert, make_pose, rotation_angle
+from omnivo.geometry.rig import Rig
 from omnivo.geometry.spherical_stereo import depth_to_disparity_px
 from omnivo.stereo import StereoResult
 from omnivo.vo.config import PhotometricConfig
@@ -13,6 +14,7 @@ from omnivo.vo.photometric import PixelTables, _best_per_cell, image_stack, prep
 from vo_scene import BoxRoom
 
 H, W, B = 256, 512, 0.2
+RIG = Rig(H, W, B)
 
 
 def stereo_of(depth, sigma_px=0.05):
@@ -63,7 +65,7 @@ class TestSelection:
         depth = d0.copy()
         depth[:, W // 2:] *= 2.0     # an occluding edge at the centre column
         cfg = PhotometricConfig()
-        f = prepare_frame(img0, stereo_of(depth), B, cfg)
+        f = prepare_frame(img0, stereo_of(depth), RIG, cfg)
         u, v = ray_to_pixel(f.rays, W, H)
         assert f.num_points > 1000
         assert np.all(np.abs(u - (W // 2 - 0.5)) > 1.0)
@@ -80,8 +82,8 @@ class TestSelection:
             r, c = np.rint(v).astype(int), np.rint(u).astype(int)
             return r * W + c, np.hypot(f.stack[r, c, 1], f.stack[r, c, 2])
 
-        full = prepare_frame(img0, stereo_of(d0), B, PhotometricConfig(max_points=0))
-        capped = prepare_frame(img0, stereo_of(d0), B, PhotometricConfig(max_points=300))
+        full = prepare_frame(img0, stereo_of(d0), RIG, PhotometricConfig(max_points=0))
+        capped = prepare_frame(img0, stereo_of(d0), RIG, PhotometricConfig(max_points=300))
         assert full.num_points > 600 and capped.num_points == 300
         pix_full, grad_full = pixels_and_gradients(full)
         pix_capped, grad_capped = pixels_and_gradients(capped)
@@ -92,8 +94,8 @@ class TestSelection:
     def test_tables_are_optional(self, room_pair):
         img0, d0, *_ = room_pair
         cfg = PhotometricConfig()
-        a = prepare_frame(img0, stereo_of(d0), B, cfg)
-        b = prepare_frame(img0, stereo_of(d0), B, cfg, tables=PixelTables(H, W, None, cfg.max_abs_lat_deg))
+        a = prepare_frame(img0, stereo_of(d0), RIG, cfg)
+        b = prepare_frame(img0, stereo_of(d0), RIG, cfg, tables=PixelTables(H, W, None, cfg.max_abs_lat_deg))
         np.testing.assert_array_equal(a.points, b.points)
 
 
@@ -102,7 +104,7 @@ class TestRefine:
         img0, d0, img1, d1, T_01 = room_pair
         img1 = np.clip(gain * img1.astype(np.float64) + bias, 0, 255).astype(np.uint8)
         cfg = PhotometricConfig()
-        return prepare_frame(img0, stereo_of(d0), B, cfg), prepare_frame(img1, stereo_of(d1), B, cfg), T_01
+        return prepare_frame(img0, stereo_of(d0), RIG, cfg), prepare_frame(img1, stereo_of(d1), RIG, cfg), T_01
 
     def perturbed(self, T):
         return T @ make_pose(euler_rig_rotation(0.2, -0.2, 0.3), np.array([0.01, -0.006, 0.008]))
