@@ -103,6 +103,20 @@ def _check_complete(data: bytes, path: Path) -> None:
         raise SequenceError(f"{path}: truncated image file (no end marker)")
 
 
+def _decode(path: Path, what: str) -> np.ndarray:
+    """The decoded PNG/JPEG file (any depth and channels); SequenceError naming the file and ``what``
+    it is for a missing, truncated or corrupt file."""
+    try:
+        data = path.read_bytes()
+    except OSError as e:
+        raise SequenceError(f"{path}: cannot read {what} ({e.strerror or e})") from e
+    _check_complete(data, path)
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise SequenceError(f"{path}: corrupt {what} (decoder failed)")
+    return img
+
+
 def read_rgb(path: str | Path) -> np.ndarray:
     """Read an 8-bit PNG/JPEG file → ``(H, W, 3) uint8`` RGB.
 
@@ -110,14 +124,7 @@ def read_rgb(path: str | Path) -> np.ndarray:
     Raises SequenceError naming the file for a missing, truncated, corrupt or 16-bit image.
     """
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise SequenceError(f"{path}: cannot read image ({e.strerror or e})") from e
-    _check_complete(data, path)
-    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise SequenceError(f"{path}: corrupt image (decoder failed)")
+    img = _decode(path, "image")
     if img.dtype != np.uint8:
         raise SequenceError(f"{path}: {img.dtype.itemsize * 8}-bit image; omnivo reads 8-bit images only")
     return _to_rgb(img, path)
@@ -177,14 +184,7 @@ def read_mask(path: str | Path) -> np.ndarray:
 
     Raises SequenceError naming the file for an unreadable, 16-bit or colour mask."""
     path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as e:
-        raise SequenceError(f"{path}: cannot read mask ({e.strerror or e})") from e
-    _check_complete(data, path)
-    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise SequenceError(f"{path}: corrupt mask image (decoder failed)")
+    img = _decode(path, "mask")
     if img.dtype != np.uint8 or img.ndim != 2:
         what = f"{img.dtype.itemsize * 8}-bit" if img.dtype != np.uint8 else f"{img.shape[2]}-channel"
         raise SequenceError(f"{path}: mask is a {what} image; a mask is 8-bit grey (0 = ignore, else valid)")
