@@ -1,6 +1,7 @@
 """Fixtures shared across the test packages."""
 
 import importlib.util
+import os
 import sys
 from pathlib import Path
 
@@ -42,3 +43,19 @@ def load_tool():
         spec.loader.exec_module(module)
         return module
     return load
+
+
+@pytest.fixture(scope="session")
+def ray_local():
+    """One local Ray with 2 CPUs for the whole test session (starting one takes seconds); skipped without
+    Ray (the ``cluster`` extra, which ``tools/setup_env.sh`` installs).  ``RayEngine()`` uses it as it is."""
+    import logging
+
+    ray = pytest.importorskip("ray")
+    started = not ray.is_initialized()
+    if started:
+        os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
+        ray.init(address="local", num_cpus=2, include_dashboard=False, logging_level=logging.WARNING)
+    yield ray
+    if started:
+        ray.shutdown()

@@ -9,8 +9,8 @@ from pathlib import Path
 import omnivo
 
 ROOT = Path(omnivo.__file__).resolve().parent
-ORDER = ("errors", "versions", "config", "geometry", "io", "eval", "synth", "nets", "stereo", "calib", "mapping",
-         "vo", "viz", "train", "cli")
+ORDER = ("errors", "versions", "config", "scale", "geometry", "io", "eval", "synth", "nets", "stereo", "calib",
+         "mapping", "vo", "viz", "train", "cli")
 """Bottom first: a package may import only packages to its left."""
 
 
@@ -124,6 +124,7 @@ class TestLayering:
     def test_named_rules(self):
         edges = package_imports()
         assert edges.get("geometry", set()) == set()
+        assert edges.get("scale", set()) <= {"errors"}  # the task engines know nothing of the tasks
         assert "viz" not in edges["vo"] and "viz" not in edges["eval"]
         assert not [src for src, dsts in edges.items() if "cli" in dsts]
 

@@ -78,7 +78,7 @@ pip=("$VENV/bin/python" -m pip install --progress-bar off)
 echo "setup: installing $TORCH_SPEC"
 # shellcheck disable=SC2086  # the spec may carry pip options (word splitting wanted)
 "${pip[@]}" $TORCH_SPEC
-echo "setup: installing omnivo and its dependencies (pip install -c $CONSTRAINTS -e .[dev])"
-"${pip[@]}" -c "$CONSTRAINTS" -e ".[dev]"
+echo "setup: installing omnivo and its dependencies (pip install -c $CONSTRAINTS -e .[dev,cluster])"
+"${pip[@]}" -c "$CONSTRAINTS" -e ".[dev,cluster]"
 echo "$want" > "$STAMP"
 echo "setup: done"

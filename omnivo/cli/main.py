@@ -10,10 +10,14 @@ import sys
 from omnivo.errors import OmnivoError
 
 COMMANDS: tuple[str, ...] = (
-    "demo", "run", "eval", "eval_map", "info", "calibrate", "stereo", "eval_stereo", "synth",
+    "demo", "run", "batch", "eval", "eval_map", "info", "calibrate", "stereo", "eval_stereo", "synth",
     "normals", "eval_normals", "train",
 )
 """Subcommand modules under omnivo.cli, in the order ``omnivo --help`` lists them."""
+
+PASSTHROUGH_COMMANDS = ("batch",)
+"""Subcommands that get everything after the first ``--`` as ``args.passthrough`` (``omnivo batch``:
+the options of ``omnivo run``); for the others ``--`` keeps argparse's meaning."""
 
 EXIT_ERROR = 2
 """Exit status for an error the user can act on (also argparse's usage error)."""
@@ -65,6 +69,16 @@ def _error(message: str) -> None:
     print(f"omnivo: error: {' '.join(message.split())}", file=sys.stderr)
 
 
+def split_passthrough(argv: list[str]) -> tuple[list[str], list[str] | None]:
+    """``argv`` → (the part argparse reads, the tokens after the first ``--`` or None), for the
+    commands of :data:`PASSTHROUGH_COMMANDS` only."""
+    command = next((a for a in argv if not a.startswith("-")), None)
+    if command in PASSTHROUGH_COMMANDS and "--" in argv:
+        k = argv.index("--")
+        return argv[:k], argv[k + 1:]
+    return argv, None
+
+
 def main(argv: list[str] | None = None) -> int:
     """Run ``omnivo`` with ``argv`` (default ``sys.argv[1:]``) → exit status.
 
@@ -74,7 +88,10 @@ def main(argv: list[str] | None = None) -> int:
     set_thread_defaults()
     try:
         parser = build_parser()
+        argv, passthrough = split_passthrough(list(sys.argv[1:] if argv is None else argv))
         args = parser.parse_args(argv)
+        if passthrough is not None:
+            args.passthrough = passthrough
         return int(args.func(args) or 0)
     except SystemExit as e:  # argparse: --help, --version, usage errors
         return e.code if isinstance(e.code, int) else (0 if e.code is None else EXIT_ERROR)

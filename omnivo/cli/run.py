@@ -31,14 +31,19 @@ def register(subparsers) -> None:
                      "than 100 m, the KITTI segment drift."))
     p.add_argument("sequence", help="sequence folder (calib.yaml, top/, bottom/, …)")
     p.add_argument("--out", required=True, help="output folder (created; existing files are replaced)")
+    add_run_options(p)
+    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    add_rerun_argument(p)
+    p.set_defaults(func=run)
+
+
+def add_run_options(p) -> None:
+    """The options of a run (also ``omnivo batch``'s RUN OPTIONS): --stereo, --config, --max-frames, --no-map."""
     p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
                                     "'gt' uses the sequence's ground-truth depth")
     p.add_argument("--config", help="YAML config file (keys of omnivo.vo.config.OdometryConfig)")
     p.add_argument("--max-frames", type=parse_max_frames, metavar="N", help="track only the first N frames")
     p.add_argument("--no-map", action="store_true", help="do not build the TSDF map")
-    p.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
-    add_rerun_argument(p)
-    p.set_defaults(func=run)
 
 
 def format_summary(summary) -> str:

@@ -6,6 +6,7 @@ import dataclasses
 import shlex
 import sys
 
+from omnivo.cli.engine_options import add_engine_arguments, engine_from_args
 from omnivo.errors import InputError
 from omnivo.synth.bench import run_benchmark
 from omnivo.synth.pairs import PairsConfig, generate_pairs
@@ -32,7 +33,10 @@ def _common(p, default_layout: str) -> None:
     p.add_argument("--layout", default=default_layout, choices=LAYOUT_CHOICES,
                    help=f"scene layout (default {default_layout})")
     p.add_argument("--seed", type=int, default=0, help="random seed (same seed → identical files)")
-    p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
+    p.add_argument("--workers", type=int, default=None,
+                   help="local engine: worker processes (default 1); ray engine without --address: the CPUs of "
+                        "the local Ray it starts (default: this machine's)")
+    add_engine_arguments(p)
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
 
 
@@ -86,11 +90,20 @@ def _command_line() -> str:
     return "omnivo " + " ".join(shlex.quote(a) for a in sys.argv[1:])
 
 
+def _engine(args):
+    """The engine of --engine/--address/--workers; a render task uses one CPU (single-threaded ray casts)."""
+    if args.workers is not None and args.workers < 1:
+        raise InputError(f"--workers must be ≥ 1, got {args.workers}")
+    workers = args.workers if args.engine == "ray" else (args.workers or 1)
+    return engine_from_args(args, workers=workers, cpus_per_task=1)
+
+
 def run_pairs(args) -> int:
     w, h = parse_size(args.size)
     cfg = PairsConfig(count=args.count, layout=args.layout, seed=args.seed, pairs_per_scene=args.pairs_per_scene,
                       render=RenderConfig(width=w, height=h))
-    res = generate_pairs(args.out, cfg, workers=args.workers, overwrite=args.overwrite)
+    with _engine(args) as engine:
+        res = generate_pairs(args.out, cfg, workers=args.workers or 1, overwrite=args.overwrite, engine=engine)
     kinds = ", ".join(f"{k} {n}" for k, n in res.kinds.items())
     print(f"{res.count} pairs in {res.root} ({kinds}); {res.seconds:.1f} s, {res.pairs_per_second:.2f} pairs/s")
     return 0
@@ -108,7 +121,9 @@ def run_sequence(args) -> int:
                          top_rotation_deg=tuple(args.top_rotation), top_offset_m=tuple(args.top_offset),
                          body_cap_deg=args.body_cap, exposure_jitter=args.exposure_jitter,
                          render=RenderConfig(width=w, height=h, effects=effects), trajectory=traj)
-    res = generate_sequence(args.out, cfg, workers=args.workers, overwrite=args.overwrite, command=_command_line())
+    with _engine(args) as engine:
+        res = generate_sequence(args.out, cfg, workers=args.workers or 1, overwrite=args.overwrite,
+                                command=_command_line(), engine=engine)
     print(f"{res.frames} frames ({res.scene_kind}) in {res.root}; mean speed {res.mean_speed:.2f} m/s; "
           f"{res.seconds:.1f} s")
     return 0

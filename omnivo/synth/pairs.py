@@ -4,7 +4,11 @@ Pairs are grouped by scene: pair i belongs to scene ``i // pairs_per_scene``.  A
 from ``SeedSequence([seed, SCENE_STREAM, scene, attempt])`` and pair i's rig and cameras from
 ``SeedSequence([seed, PAIR_STREAM, i, attempt])``; when a rig cannot be placed the scene is
 redrawn with the next attempt.  So every file depends only on (seed, index, settings), never on
-the number of worker processes.
+the number of worker processes or the engine that ran them.
+
+One engine task renders one scene's pairs (the indices ``[k·pairs_per_scene, (k+1)·pairs_per_scene)``)
+and writes them itself, so with ``--engine ray`` on several machines the output folder must be on a
+file system that they share; ``pairs.json`` is written last, here.
 """
 
 from __future__ import annotations
@@ -19,11 +23,11 @@ import numpy as np
 
 from ..errors import InputError
 from ..io.pairs import pair_name, prepare_pairs_folder, write_pair, write_pairs_index
+from ..scale.engines import Engine, LocalEngine
 from .layouts import LAYOUTS, make_scene
 from .render import RenderConfig, render_rig
 from .rig import RigConfig, sample_rig
 from .scenes import seeded_rng
-from .workers import run_ordered
 
 SCENE_STREAM = 1
 PAIR_STREAM = 2
@@ -131,24 +135,32 @@ def _steady_rate(arrivals: list[tuple[float, int]], workers: int) -> float | Non
     return sum(n for _, n in arrivals[workers:]) / span if span > 0 else None
 
 
-def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwrite: bool = False) -> PairsResult:
-    """Render ``cfg.count`` pairs into ``root`` with ``workers`` processes → ``PairsResult``."""
+def generate_pairs(root: str | Path, cfg: PairsConfig, workers: int = 1, overwrite: bool = False,
+                   engine: Engine | None = None) -> PairsResult:
+    """Render ``cfg.count`` pairs into ``root`` → ``PairsResult``: one task per scene, run by ``engine``
+    (``omnivo.scale.engines``; default: a local pool of ``workers`` processes)."""
     check_config(cfg, workers)
     root = prepare_pairs_folder(root, overwrite)
-    if workers > 1:
+    own_engine = engine is None
+    engine = LocalEngine(workers) if own_engine else engine
+    if engine.parallel:
         cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1))
     n_scenes = -(-cfg.count // cfg.pairs_per_scene)
-    tasks = [_Task(cfg, str(root), s) for s in range(n_scenes)]
+    tasks = [_Task(cfg, str(root.resolve()), s) for s in range(n_scenes)]
     t0 = time.perf_counter()
     kinds: Counter = Counter()
     cpu, arrivals = 0.0, []
-    for scene_kinds, scene_cpu in run_ordered(_write_scene, tasks, workers, "synth pairs", total=cfg.count,
-                                              weight=lambda r: len(r[0])):
-        arrivals.append((time.perf_counter(), len(scene_kinds)))
-        kinds.update(scene_kinds)
-        cpu += scene_cpu
+    try:
+        for scene_kinds, scene_cpu in engine.map(_write_scene, tasks, desc="synth pairs", ordered=False,
+                                                 total=cfg.count, weight=lambda r: len(r[0])):
+            arrivals.append((time.perf_counter(), len(scene_kinds)))
+            kinds.update(scene_kinds)
+            cpu += scene_cpu
+    finally:
+        if own_engine:
+            engine.close()
     seconds = time.perf_counter() - t0
-    steady = _steady_rate(arrivals, workers) or cfg.count / seconds
+    steady = _steady_rate(arrivals, engine.slots) or cfg.count / seconds
     settings = dataclasses.asdict(dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=0)))
     write_pairs_index(root, cfg.count, cfg.render.width, cfg.render.height, cfg.render.fov_deg,
                       {"tool": "omnivo synth pairs", "settings": settings})

@@ -10,6 +10,10 @@ The scene is drawn from ``SeedSequence([seed, SCENE_STREAM, attempt])`` and the 
 ``[seed, TRAJECTORY_STREAM, attempt]`` (the next attempt when the wanderer gets stuck); camera
 models (gain, white balance, blur) are fixed per sequence, sensor noise is drawn per frame from
 ``[seed, FRAME_STREAM, i]``; the exposure is locked from a preview of the first frames.
+
+One engine task renders :data:`FRAMES_PER_TASK` consecutive frames (each worker process plans the
+sequence once, from the settings) and returns them; this process writes them in order, so the
+files are the same whatever the engine and its number of workers.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from ..geometry.poses import euler_rig_rotation
 from ..io.calib import Calib, RigExtrinsics
 from ..io.images import read_rgb
 from ..io.sequence import SequenceWriter
+from ..scale.engines import Engine, LocalEngine
 from .layouts import LAYOUTS, make_scene
 from .materials import SRGB_GAMMA, albedo
 from .pairs import check_size
@@ -37,7 +42,6 @@ from .rig import Rig
 from .rig_body import MASK_MARGIN_PX, body_region, paint_body
 from .scenes import Scene, seeded_rng
 from .trajectory import Trajectory, TrajectoryConfig, plan_trajectory
-from .workers import run_ordered
 
 SCENE_STREAM = 11
 TRAJECTORY_STREAM = 12
@@ -266,13 +270,25 @@ def _check_output(root: Path, overwrite: bool) -> None:
 
 
 def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, overwrite: bool = False,
-                      command: str | None = None) -> SequenceResult:
-    """Render the sequence of ``cfg`` into ``root`` → ``SequenceResult``."""
+                      command: str | None = None, engine: Engine | None = None) -> SequenceResult:
+    """Render the sequence of ``cfg`` into ``root`` → ``SequenceResult``; the frames are rendered by
+    ``engine`` (``omnivo.scale.engines``; default: a local pool of ``workers`` processes)."""
     check_sequence_config(cfg, workers)
     root = Path(root)
     _check_output(root, overwrite)
+    own_engine = engine is None
+    engine = LocalEngine(workers) if own_engine else engine
+    try:
+        return _generate(root, cfg, engine, overwrite, command)
+    finally:
+        if own_engine:
+            engine.close()
+
+
+def _generate(root: Path, cfg: SequenceConfig, engine: Engine, overwrite: bool, command: str | None) -> SequenceResult:
     t0 = time.perf_counter()
-    render_cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1)) if workers > 1 else cfg
+    render_cfg = dataclasses.replace(cfg, render=dataclasses.replace(cfg.render, nthreads=1)) \
+        if engine.parallel else cfg
     plan = _cached_plan(render_cfg)
     tasks = [_Task(render_cfg, tuple(range(k, min(k + FRAMES_PER_TASK, cfg.frames))))
              for k in range(0, cfg.frames, FRAMES_PER_TASK)]
@@ -287,7 +303,7 @@ def generate_sequence(root: str | Path, cfg: SequenceConfig, workers: int = 1, o
             writer.write_masks(*(~body_region(c, cfg.body_cap_deg, cfg.render.height, cfg.render.width,
                                               cfg.render.fov_deg, MASK_MARGIN_PX) for c in ("top", "bottom")))
         i = 0
-        for frames in run_ordered(_render_chunk, tasks, workers, "synth sequence", total=cfg.frames, weight=len):
+        for frames in engine.map(_render_chunk, tasks, desc="synth sequence", total=cfg.frames, weight=len):
             for f in frames:
                 extras = {"gt_disparity": f["disparity"], "normals": f["normals"].astype(np.float16)} \
                     if cfg.extras else None

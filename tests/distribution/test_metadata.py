@@ -22,7 +22,7 @@ from dist_helpers import CONSTRAINTS, PYPROJECT, ROOT
 
 PROJECT = PYPROJECT["project"]
 
-TESTED_EXTRAS = ("dev",)
+TESTED_EXTRAS = ("dev", "cluster")
 """The extras that tools/setup_env.sh installs, and so CI tests: constraints.txt pins them."""
 UPPER_BOUNDS = {"rerun-sdk": "minor", "open3d": "minor", "gtsam": "minor", "evo": "major"}
 """The caps of the README's bounds policy: the next minor (0.x and gtsam) or major release above the pin."""
