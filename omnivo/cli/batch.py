@@ -6,9 +6,12 @@ import argparse
 import os
 import sys
 
+from tqdm import tqdm
+
 from omnivo.cli.engine_options import add_engine_arguments, engine_from_args
 from omnivo.cli.run import add_run_options
 from omnivo.errors import InputError
+from omnivo.vo.batch import RunOptions, run_batch
 
 CPUS_PER_TASK = 2
 """CPUs a batch task reserves by default: ``omnivo run`` keeps two busy (the stereo thread and the
@@ -45,8 +48,6 @@ def register(subparsers) -> None:
 
 def parse_run_options(tokens: list[str]):
     """RUN OPTIONS (the tokens after ``--``) → ``omnivo.vo.batch.RunOptions``; InputError otherwise."""
-    from omnivo.vo.batch import RunOptions
-
     parser = argparse.ArgumentParser(prog="omnivo batch … --", add_help=False, exit_on_error=False)
     add_run_options(parser)
     try:
@@ -74,10 +75,6 @@ def _line(st) -> str:
 
 
 def run(args) -> int:
-    from tqdm import tqdm
-
-    from omnivo.vo.batch import run_batch
-
     options = parse_run_options(args.passthrough)
     if args.workers is not None and args.workers < 1:
         raise InputError(f"--workers must be ≥ 1, got {args.workers}")

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from omnivo.scale.engines import ENGINES
+from omnivo.scale.engines import ENGINES, make_engine
 
 
 def add_engine_arguments(p) -> None:
@@ -17,6 +17,4 @@ def add_engine_arguments(p) -> None:
 
 def engine_from_args(args, *, workers: int | None, cpus_per_task: float):
     """The engine of ``args.engine`` / ``args.address`` (``omnivo.scale.engines.make_engine``)."""
-    from omnivo.scale.engines import make_engine
-
     return make_engine(args.engine, workers=workers, address=args.address, cpus_per_task=cpus_per_task)

@@ -37,6 +37,8 @@ from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator, Sequence
 
+from tqdm import tqdm
+
 from omnivo.errors import InputError
 
 ENGINES = ("local", "ray")
@@ -96,8 +98,6 @@ class Engine:
         The progress bar advances by ``weight(value)`` per finished task (default 1) up to ``total``
         (default: the number of tasks).
         """
-        from tqdm import tqdm
-
         tasks = list(tasks)
         bar = tqdm(total=len(tasks) if total is None else total, desc=desc, unit=unit, disable=not progress,
                    dynamic_ncols=True)

@@ -32,7 +32,7 @@ from omnivo.io.calib import CALIB_FILE
 from omnivo.io.sequence import BOTTOM_DIR, GROUNDTRUTH_FILE, TOP_DIR
 from omnivo.scale.engines import Engine, one_line
 from .config import load_config
-from .run import RUN_JSON, TRAJECTORY_TUM, with_overrides
+from .run import RUN_JSON, TRAJECTORY_TUM, run_sequence, with_overrides
 
 BATCH_MD = "batch.md"
 BATCH_CSV = "batch.csv"
@@ -81,8 +81,6 @@ class RunTask:
 def run_task(task: RunTask) -> dict:
     """Engine task: ``run_sequence`` on one sequence → its figures, or ``{"error": "Type: message"}``
     (the error is also in its ``run.json`` when the run got that far)."""
-    from .run import run_sequence
-
     o = task.options
     try:
         s = run_sequence(task.sequence, task.out, stereo=o.stereo, config_path=o.config_path,

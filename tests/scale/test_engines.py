@@ -39,6 +39,7 @@ def test_local_engine(workers):
         assert engine.parallel == (workers > 1)
 
 
+@pytest.mark.slow  # starts the session's Ray (seconds)
 def test_ray_engine(ray_local):
     with RayEngine(cpus_per_task=1) as engine:
         outcomes = list(engine.imap(math.sqrt, TASKS, desc="t", progress=False))
@@ -50,6 +51,7 @@ def test_ray_engine(ray_local):
     assert ray_local.is_initialized()  # a Ray the engine did not start stays up
 
 
+@pytest.mark.slow
 def test_ray_task_larger_than_any_node(ray_local):
     with pytest.raises(InputError, match="reserves 3 CPUs"):
         RayEngine(cpus_per_task=3).start()

@@ -14,7 +14,7 @@ PAIRS = PairsConfig(count=5, layout="mixed", seed=11, pairs_per_scene=2, render=
 SEQUENCE = SequenceConfig(frames=6, layout="indoor", seed=3, render=small(48))
 """Two tasks of FRAMES_PER_TASK frames."""
 
-pytestmark = pytest.mark.usefixtures("ray_local")
+pytestmark = [pytest.mark.slow, pytest.mark.usefixtures("ray_local")]
 
 
 def _files(root):

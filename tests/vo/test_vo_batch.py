@@ -60,6 +60,7 @@ def _status(out):
     return {s["name"]: s for s in json.loads((out / BATCH_JSON).read_text())["sequences"]}
 
 
+@pytest.mark.slow
 class TestLocalBatch:
     def test_a_failed_sequence_is_a_row_and_the_others_finish(self, local_batch):
         code, out = local_batch
@@ -88,6 +89,7 @@ class TestLocalBatch:
         assert sorted(p.name for p in (out / "room_a").iterdir()) == sorted(p.name for p in single.iterdir())
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", [["--engine", "local", "--workers", "2"], ["--engine", "ray", "--workers", "2"]],
                          ids=["local-pool", "ray"])
 def test_engines_give_identical_outputs(engine, seqs, local_batch, tmp_path, request):
@@ -104,6 +106,7 @@ def test_engines_give_identical_outputs(engine, seqs, local_batch, tmp_path, req
     assert _rows(out) == {n: row for n, row in _rows(local).items() if n in GOOD}
 
 
+@pytest.mark.slow
 def test_resume_skips_finished_sequences(seqs, tmp_path, capsys):
     out = tmp_path / "out"
     args = ["batch", str(seqs / "room_a"), str(seqs / "broken"), "--out", str(out), *RUN_OPTIONS]
@@ -131,20 +134,27 @@ class TestArguments:
         assert split_passthrough(["run", "--", "-odd-name"]) == (["run", "--", "-odd-name"], None)
 
     @pytest.mark.parametrize("options, message", [(["--out", "x"], "'--out' is not one"),
-                                                  (["--max-frames", "many"], "invalid int value"),
+                                                  (["--max-frames", "many"], "expected a whole number"),
                                                   (["--rerun", "spawn"], "'--rerun' is not one")])
-    def test_bad_run_options(self, seqs, tmp_path, capsys, options, message):
-        assert main(["batch", str(seqs / "room_a"), "--out", str(tmp_path / "o"), "--", *options]) == 2
+    def test_bad_run_options(self, tmp_path, capsys, options, message):
+        assert main(["batch", str(tmp_path / "seq"), "--out", str(tmp_path / "o"), "--", *options]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0]
 
-    def test_sequence_arguments(self, seqs, tmp_path):
-        assert [p.name for p in find_sequences([seqs])] == ["broken", "no_gt", "room_a", "room_b"]
+    def test_sequence_arguments(self, tmp_path):
+        seqs = tmp_path / "seqs"
+        for name in ("b", "a"):
+            (seqs / name).mkdir(parents=True)
+            (seqs / name / "calib.yaml").write_text("baseline: 0.2\n")
+        (seqs / "c" / "top").mkdir(parents=True)  # a sequence (a broken one, which fails as a row)
+        (seqs / "notes").mkdir()  # not a sequence: left out
+        assert [p.name for p in find_sequences([seqs])] == ["a", "b", "c"]
+        assert [p.name for p in find_sequences([seqs / "b", seqs, seqs / "b"])] == ["b", "a", "c"]
         with pytest.raises(InputError, match="does not exist"):
             find_sequences([tmp_path / "nope"])
         with pytest.raises(InputError, match="neither a sequence folder"):
             find_sequences([seqs / "notes"])
-        (tmp_path / "room_a").mkdir()
-        shutil.copy(seqs / "room_a" / "calib.yaml", tmp_path / "room_a")
-        with pytest.raises(InputError, match="two sequences are named 'room_a'"):
-            find_sequences([seqs / "room_a", tmp_path / "room_a"])
+        (tmp_path / "other" / "a").mkdir(parents=True)
+        (tmp_path / "other" / "a" / "calib.yaml").write_text("baseline: 0.2\n")
+        with pytest.raises(InputError, match="two sequences are named 'a'"):
+            find_sequences([seqs / "a", tmp_path / "other" / "a"])
