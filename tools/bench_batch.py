@@ -56,15 +56,20 @@ def _digest(root: Path) -> dict[str, str]:
             for p in sorted(root.rglob("*")) if p.is_file()}
 
 
-def bench_batch(label: str, engine, seqs: list[Path], out: Path, options) -> dict:
-    """One batch with ``engine`` (started first when it is Ray) → its figures."""
+def _fresh_start(engine, out: Path) -> tuple[list[float], float, float]:
+    """Empty ``out`` and start the engine (Ray) → (load average before, start time, seconds to start)."""
     if out.exists():
         shutil.rmtree(out)
     load_before = _load()
     t0 = time.perf_counter()
     if isinstance(engine, RayEngine):
         engine.start()
-    start_s = time.perf_counter() - t0
+    return load_before, t0, time.perf_counter() - t0
+
+
+def bench_batch(label: str, engine, seqs: list[Path], out: Path, options) -> dict:
+    """One batch with ``engine`` (started first when it is Ray) → its figures."""
+    load_before, t0, start_s = _fresh_start(engine, out)
     result = run_batch(seqs, out, engine, options, force=True, progress=False)
     total_s = time.perf_counter() - t0
     failed = [s.name for s in result.statuses if s.status != "done"]
@@ -94,13 +99,7 @@ def noop_overhead(engine: RayEngine, tasks: int) -> dict:
 
 
 def bench_pairs(label: str, engine, count: int, out: Path) -> dict:
-    if out.exists():
-        shutil.rmtree(out)
-    load_before = _load()
-    t0 = time.perf_counter()
-    if isinstance(engine, RayEngine):
-        engine.start()
-    start_s = time.perf_counter() - t0
+    load_before, t0, start_s = _fresh_start(engine, out)
     cfg = PairsConfig(count=count, seed=0, render=RenderConfig(width=512, height=256))
     res = generate_pairs(out, cfg, engine=engine)
     figures = {"label": label, **engine.describe(), "start_s": round(start_s, 3), "pairs": count,
