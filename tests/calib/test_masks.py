@@ -1,6 +1,5 @@
 """``omnivo calibrate --masks``: rig-body masks from what stays the same while the rig moves."""
 
-import numpy as np
 import pytest
 
 from omnivo.calib.masks import MaskConfig, propose_masks

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from omnivo.calib.matches import RigMatchConfig, match_top_bottom, normalise_locally, side_face_projector
+from omnivo.calib.matches import match_top_bottom, normalise_locally, side_face_projector
 from omnivo.geometry.poses import euler_rig_rotation, rotation_angle
 from omnivo.geometry.rig_calibration import calibrate_rig, epipolar_residuals
 

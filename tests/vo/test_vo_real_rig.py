@@ -3,7 +3,6 @@ an ideal rig; without them it does not."""
 
 import dataclasses
 
-import numpy as np
 import pytest
 
 from omnivo.io.calib import load_calib, save_calib
