@@ -9,9 +9,11 @@ export OMP_WAIT_POLICY ?= PASSIVE
 setup:
 	tools/setup_env.sh
 
+# The whole suite: every test, then the wheel's own (tests/distribution: one build, one venv).
 test:
 	tools/setup_env.sh --test
 	$(VENV_BIN)/python -m pytest
+	$(VENV_BIN)/python -m pytest -m wheel
 
 # Build the sdist and wheel, install the wheel in a new venv and run it there (tests/distribution).
 test-wheel: setup
