@@ -38,9 +38,9 @@ class TestDescribe:
         b = describe(grey(sphere_image(H, W, R_y(psi))))       # camera b = a turned by R_y(ψ)
         assert similarity(a, b) > 0.99
         shift = longitude_shift(a, b)
-        assert math.degrees(abs(math.remainder(shift + psi, 2 * math.pi))) < 0.3   # b(λ) = a(λ + ψ)
+        assert math.degrees(abs(math.remainder(shift + psi, 2 * math.pi))) < 0.05   # b(λ) = a(λ + ψ); measured ≤ 0.002°
         error = np.degrees(rotation_angle(yaw_rotation(shift).T @ R_y(psi)))
-        assert error < 0.3
+        assert error < 0.05
 
     def test_another_place_is_less_similar(self):
         here = describe(grey(sphere_image(H, W)))
