@@ -59,8 +59,9 @@ def rig_check_line(pixels: float, matches: int) -> str:
 
 
 def run(args) -> int:
-    info = sequence_info(args.sequence)
-    check = None if args.no_rig_check else measure_misalignment(open_sequence(args.sequence))
+    seq = open_sequence(args.sequence)
+    info = sequence_info(seq)
+    check = None if args.no_rig_check else measure_misalignment(seq)
     if args.json:
         out = info.to_dict()
         if check is not None:

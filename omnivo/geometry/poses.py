@@ -69,6 +69,16 @@ def rotation_angle(R: np.ndarray) -> np.ndarray:
     return np.arccos(np.clip(c, -1.0, 1.0))
 
 
+ROTATION_TOLERANCE = 1e-6
+"""Largest |RᵀR − I| entry and |det R − 1| of a matrix taken for a rotation (``is_rotation``)."""
+
+
+def is_rotation(R: np.ndarray, tolerance: float = ROTATION_TOLERANCE) -> bool:
+    """Whether R (3, 3) is a proper rotation: orthonormal within ``tolerance`` and det +1."""
+    R = np.asarray(R, dtype=np.float64)
+    return bool(np.abs(R.T @ R - np.eye(3)).max() <= tolerance and abs(np.linalg.det(R) - 1) <= tolerance)
+
+
 def skew(v: np.ndarray) -> np.ndarray:
     """Cross-product matrices: vectors (*, 3) → (*, 3, 3) with ``skew(a) @ b = a × b``."""
     v = np.asarray(v, dtype=np.float64)

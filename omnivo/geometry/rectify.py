@@ -32,13 +32,11 @@ import numpy as np
 
 from ._backend import as_float, is_torch
 from .erp import pixel_to_ray, ray_grid, ray_to_pixel
+from .poses import is_rotation
 from .resample import ErpSampler
 
 CAMERAS = ("top", "bottom")
 """Camera names accepted by the ``camera`` arguments."""
-
-ROTATION_TOLERANCE = 1e-6
-"""Largest ‖RᵀR − I‖ (max abs entry) or |det R − 1| accepted for a rotation matrix."""
 
 DEGENERATE_SIN = 1e-6
 """If the baseline is within asin(DEGENERATE_SIN) of the bottom z axis, z cannot be kept and the
@@ -49,7 +47,7 @@ def _check_rotation(R: np.ndarray, name: str) -> np.ndarray:
     R = np.asarray(R, dtype=np.float64)
     if R.shape != (3, 3):
         raise ValueError(f"{name} must be a 3x3 rotation matrix, got shape {R.shape}")
-    if np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE or abs(np.linalg.det(R) - 1) > ROTATION_TOLERANCE:
+    if not is_rotation(R):
         raise ValueError(f"{name} is not a rotation matrix (orthonormal with det +1)")
     return R
 

@@ -19,6 +19,7 @@ import yaml
 
 from omnivo.errors import InputError, SequenceError
 from omnivo.geometry.erp import fov_radians
+from omnivo.geometry.poses import ROTATION_TOLERANCE, is_rotation
 
 CALIB_FILE = "calib.yaml"
 """Name of the calibration file inside a sequence folder."""
@@ -28,9 +29,6 @@ CALIB_KEYS: tuple[str, ...] = ("baseline", "fov_deg", "fps", "name", "notes", "r
 
 RIG_KEYS: tuple[str, ...] = ("R_bottom_top", "t_bottom_top")
 """Keys of the ``rig:`` block, both required."""
-
-ROTATION_TOLERANCE = 1e-6
-"""Largest |RᵀR − I| entry and |det R − 1| of an accepted ``rig.R_bottom_top``."""
 
 BASELINE_AGREEMENT_M = 1e-3
 """|t_bottom_top| must agree with ``baseline`` to this (metres)."""
@@ -94,7 +92,7 @@ def _rotation(name: str, value) -> tuple[tuple[float, float, float], ...]:
     if not isinstance(value, (list, tuple)) or len(value) != 3:
         raise InputError(f"{name} must be a 3x3 matrix (3 rows of 3 numbers), got {value!r}")
     R = np.array([_vector3(f"{name} row {i + 1}", row) for i, row in enumerate(value)])
-    if np.abs(R.T @ R - np.eye(3)).max() > ROTATION_TOLERANCE or abs(np.linalg.det(R) - 1) > ROTATION_TOLERANCE:
+    if not is_rotation(R):
         raise InputError(f"{name} is not a proper rotation (orthonormal within {ROTATION_TOLERANCE:g}, det +1; "
                          f"det = {np.linalg.det(R):.6f})")
     return tuple(tuple(float(x) for x in row) for row in R)  # type: ignore[return-value]

@@ -7,7 +7,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from omnivo.geometry.erp import FULL_FOV
-from omnivo.io.sequence import open_sequence
+from omnivo.io.sequence import Sequence, open_sequence
 
 
 @dataclass(frozen=True)
@@ -41,9 +41,9 @@ class SequenceInfo:
         return out
 
 
-def sequence_info(path: str | Path) -> SequenceInfo:
-    """Open (and so check) the sequence at ``path`` → :class:`SequenceInfo`."""
-    seq = open_sequence(path)
+def sequence_info(path: str | Path | Sequence) -> SequenceInfo:
+    """Open (and so check) the sequence at ``path`` (or take an opened one) → :class:`SequenceInfo`."""
+    seq = path if isinstance(path, Sequence) else open_sequence(path)
     calib = seq.calib
     return SequenceInfo(
         path=str(seq.root),
