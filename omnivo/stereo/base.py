@@ -62,12 +62,18 @@ class StereoResult:
         """
         disparity = np.asarray(disparity, np.float32)
         valid = np.asarray(valid, bool) & np.isfinite(disparity) & (disparity > 0)
-        depth = radial_depth(np.where(valid, disparity, np.float32(1.0)), baseline, fov_deg)
+        invalid = ~valid
+        safe = disparity.copy()  # masked copies and products: a mask is mostly one value, np.where is slower
+        np.copyto(safe, np.float32(1.0), where=invalid)
+        depth = radial_depth(safe, baseline, fov_deg)
         valid &= np.isfinite(depth) & (depth > 0)
+        np.invert(valid, out=invalid)
         uncertainty = np.array(np.broadcast_to(uncertainty, valid.shape), np.float32)
-        uncertainty[~valid] = np.inf
-        return cls(disparity=np.where(valid, disparity, np.float32(0.0)), depth=depth * valid,  # depth is finite
-                   uncertainty=uncertainty, valid=valid)
+        np.copyto(uncertainty, np.float32(np.inf), where=invalid)
+        np.copyto(safe, disparity)
+        np.copyto(safe, np.float32(0.0), where=invalid)
+        depth *= valid  # depth is finite
+        return cls(disparity=safe, depth=depth, uncertainty=uncertainty, valid=valid)
 
 
 @lru_cache(maxsize=MAX_CACHED_GEOMETRIES)
@@ -84,8 +90,12 @@ def radial_depth(disparity_px: np.ndarray, baseline: float, fov_deg=None) -> np.
     Negative values mean no valid depth."""
     sin_t, cos_t, rad_per_px = _row_trig(disparity_px.shape[0], fov_deg)
     d = np.asarray(disparity_px, np.float32) * np.float32(rad_per_px)
-    cot = np.cos(d) / np.sin(d)  # float32 sin and cos are vectorised, numpy's tan is not (4× slower)
-    return (np.float32(baseline) * (sin_t * cot - cos_t)).astype(np.float32, copy=False)
+    depth = np.cos(d)  # cos / sin: float32 sin and cos are vectorised, numpy's tan is not (4× slower)
+    depth /= np.sin(d, out=d)
+    depth *= sin_t
+    depth -= cos_t
+    depth *= np.float32(baseline)
+    return depth
 
 
 def _check_image(name: str, img) -> None:

@@ -142,7 +142,8 @@ def create_sgbm(cfg: StereoMatchingConfig, ndisp: int) -> cv2.StereoSGBM:
 
 def sgbm_disparity(raw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """OpenCV fixed-point output → (disparity px float32, valid bool)."""
-    d = raw.astype(np.float32) / SGBM_DISPARITY_SCALE
+    d = raw.astype(np.float32)
+    d *= np.float32(1.0 / SGBM_DISPARITY_SCALE)  # a power of two: the same floats as a division
     return d, raw >= 0
 
 
@@ -158,13 +159,19 @@ def fill_holes_along_columns(disparity: np.ndarray, valid: np.ndarray, rows: np.
     at filled pixels with both neighbours, 0 elsewhere). Columns without a valid pixel stay unfilled.
     """
     h, w = disparity.shape
-    rows = np.ones(h, bool) if rows is None else rows
-    ok = valid & rows[:, None]
-    r = np.arange(h, dtype=np.int32)[:, None]
-    above = _running_along_columns(np.maximum, np.where(ok, r, np.int32(-1)))
-    below = _running_along_columns(np.minimum, np.where(ok, r, np.int32(h)), reverse=True)
-    holes = np.flatnonzero(~ok & rows[:, None] & ((above >= 0) | (below < h)))  # fillable pixels only
-    a, b = above.ravel()[holes], below.ravel()[holes]
+    ok = valid if rows is None else valid & rows[:, None]
+    # 1 + the row of the nearest valid pixel above (0: none), and h − that of the one below (0: none):
+    # products with the mask and running maxima in the smallest integer type (no branchy np.where)
+    index_type = np.int16 if h < np.iinfo(np.int16).max else np.int32
+    r = np.arange(h, dtype=index_type)[:, None]
+    above = _running_along_columns(np.maximum, ok * (r + index_type(1)))
+    below = _running_along_columns(np.maximum, ok * (index_type(h) - r), reverse=True)
+    fillable = ~ok & ((above > 0) | (below > 0))
+    if rows is not None:
+        fillable &= rows[:, None]
+    holes = np.flatnonzero(fillable)
+    a = above.ravel()[holes].astype(np.intp) - 1
+    b = h - below.ravel()[holes].astype(np.intp)
     col, row = holes % w, holes // w
     flat = disparity.ravel()
     has_a, has_b = a >= 0, b < h
@@ -178,11 +185,9 @@ def fill_holes_along_columns(disparity: np.ndarray, valid: np.ndarray, rows: np.
     inside = np.where(occluded, np.minimum(d_a, d_b), d_a + t * (d_b - d_a))
     out = disparity.astype(np.float32, copy=True)
     out.ravel()[holes] = np.where(both, inside, np.where(has_a, d_a, d_b))
-    filled = np.zeros(h * w, bool)
-    filled[holes] = True
     spread = np.zeros(h * w, np.float32)
     spread[holes] = np.where(both, jump, 0.0)
-    return out, filled.reshape(h, w), spread.reshape(h, w)
+    return out, fillable, spread.reshape(h, w)
 
 
 def _running_along_columns(op: np.ufunc, values: np.ndarray, reverse: bool = False) -> np.ndarray:
@@ -222,23 +227,30 @@ def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, 
     k = cfg.refine_window
     bottom_zm = bottom - box(bottom, k)
     stacked = np.dstack([top, epipolar_gradient(top)])
-    d = disparity
+    d = disparity.astype(np.float32)  # a copy: updated in place
     for _ in range(cfg.refine_iterations):
         warped = cv2.remap(stacked, map_x, map_y + d, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         g = warped[..., 1]
         e = _zero_mean_error(bottom_zm, warped[..., 0], k)
         hess = box(g * g, k)
-        step = -box(g * e, k) / (hess + REFINE_EPS)
+        step = box(g * e, k)
+        step /= hess + np.float32(REFINE_EPS)
+        np.negative(step, out=step)
         take = (np.abs(step) <= cfg.refine_max_step) & (hess > cfg.refine_min_texture)
-        d = np.where(take, d + step, d)
-    return d.astype(np.float32)
+        step *= take  # the step where it is taken, 0 elsewhere (finite: no branchy np.where)
+        d += step
+    return d
+
+
+def _warp_along(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
+    """``img`` sampled bilinearly at (map_x, map_y), the border replicated."""
+    return cv2.remap(img, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 
 def photometric_residual(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, map_x: np.ndarray,
                          map_y: np.ndarray, window: int) -> np.ndarray:
     """Windowed mean squared zero-mean difference between the bottom and the warped top image, (H, W)."""
-    warped = cv2.remap(top, map_x, map_y + disparity, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    e = _zero_mean_error(bottom - box(bottom, window), warped, window)
+    e = _zero_mean_error(bottom - box(bottom, window), _warp_along(top, map_x, map_y + disparity), window)
     return box(e * e, window)
 
 
@@ -262,10 +274,18 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float) -
     """
     size = 2 * radius + 1
     mean_i, mean_p = box(guide, size), box(src, size)
-    var_i = box(guide * guide, size) - mean_i * mean_i
-    a = (box(guide * src, size) - mean_i * mean_p) / (var_i + eps)
-    b = mean_p - a * mean_i
-    return box(a, size) * guide + box(b, size)
+    var_i = box(guide * guide, size)  # the same arithmetic as the formulas, in place (fewer fresh maps)
+    var_i -= mean_i * mean_i
+    var_i += eps
+    a = box(guide * src, size)
+    a -= mean_i * mean_p
+    a /= var_i
+    b = mean_p
+    b -= a * mean_i
+    out = box(a, size)
+    out *= guide
+    out += box(b, size)
+    return out
 
 
 def postprocess(disparity: np.ndarray, cfg: StereoMatchingConfig) -> np.ndarray:
@@ -324,10 +344,17 @@ def evidence_features(ev: Evidence, padding: "ColumnPadding | None" = None) -> l
     mean_sq = crop(box(ev.disparity * ev.disparity, k))
     disagreement, wide = crop(box(ev.scale_disagreement, k)), crop(box(unmatched, EVIDENCE_WIDE_WINDOW))
     zero, one, offset = np.float32(0.0), np.float32(1.0), np.float32(FEATURE_OFFSET_PX)
-    log_d = np.log(one + np.maximum(crop(ev.disparity), zero))  # log(1 + x): numpy's log1p is 6× slower
-    spread = np.sqrt(np.maximum(mean_sq - mean * mean, zero))
-    return [log_d, log_d * log_d, share, share * share, spread, np.log(one + crop(ev.texture)),
-            np.log(one + crop(ev.residual)), np.log(offset + crop(ev.fill_spread)), np.log(offset + disagreement), wide]
+    log_d = _log(one + np.maximum(crop(ev.disparity), zero))  # log(1 + x): numpy's log1p is 6× slower
+    mean_sq -= mean * mean
+    spread = np.sqrt(np.maximum(mean_sq, zero, out=mean_sq), out=mean_sq)
+    return [log_d, log_d * log_d, share, share * share, spread, _log(one + crop(ev.texture)),
+            _log(one + crop(ev.residual)), _log(offset + crop(ev.fill_spread)), _log(offset + disagreement), wide]
+
+
+def _log(x: np.ndarray) -> np.ndarray:
+    """Natural log of a float32 map > 0, in place: OpenCV's is vectorised (numpy's float32 log is not on
+    every CPU: 5× slower here), within a few float32 ulps of it."""
+    return cv2.log(x, dst=x)
 
 
 def uncertainty_from_features(features: list[np.ndarray], cfg: StereoMatchingConfig) -> np.ndarray:
@@ -339,10 +366,11 @@ def uncertainty_from_features(features: list[np.ndarray], cfg: StereoMatchingCon
     then the bias shifted so that median |error| / σ = GAUSSIAN_MEDIAN_ABS (0.6745, as for a Gaussian).
     """
     log_sigma = np.full(features[0].shape, cfg.uncertainty_bias, np.float32)
+    term = np.empty_like(log_sigma)
     for w, f in zip(cfg.uncertainty_weights, features):
         if w:
-            log_sigma += np.float32(w) * f
-    np.exp(log_sigma, out=log_sigma)
+            log_sigma += np.multiply(f, np.float32(w), out=term)
+    cv2.exp(log_sigma, dst=log_sigma)  # numpy's float32 exp is not vectorised on every CPU (5× slower)
     return np.clip(log_sigma, cfg.uncertainty_floor, UNCERTAINTY_CAP_PX, out=log_sigma)
 
 

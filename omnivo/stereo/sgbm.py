@@ -44,8 +44,8 @@ from ..geometry.spherical_stereo import depth_to_disparity
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
 from .matching import (ColumnPadding, Evidence, StereoMatchingConfig, box, create_sgbm, epipolar_gradient,
                        evidence_features, fill_holes_along_columns, grey_pair, guided_filter, num_disparities,
-                       photometric_residual, postprocess, refine_subpixel, sgbm_disparity,
-                       uncertainty_from_features)
+                       photometric_residual, postprocess, refine_subpixel, rotate_ccw, rotate_cw,
+                       sgbm_disparity, uncertainty_from_features)
 
 RANGE_TOLERANCE_PX = 1.0
 """Disparities up to this much above a row's ``min_depth`` limit are kept (sub-pixel slack)."""
@@ -121,43 +121,49 @@ def polar_valid_rows(rig: RigGeometry, margin_deg: float) -> np.ndarray:
 
 @dataclass
 class PadRotation:
-    """Gather indices that build the padded, 90°-clockwise-rotated image from an ERP image.
+    """How to build the padded, 90°-clockwise-rotated image from an ERP image: the ERP pixel (u, v)
+    lands at rotated (row seam_pad + u, column pad_nadir + H − 1 − v).
 
-    index: (W + 2·seam_pad, pad_zenith + H + pad_nadir) into ``img.reshape(H·W, -1)``; the ERP pixel
-    (u, v) lands at rotated (row seam_pad + u, column pad_nadir + H − 1 − v).
+    rows: (pad_zenith + H + pad_nadir,) the ERP row of each row of the vertically padded ERP (from the
+    top); half_turn: the same shape, bool: rows continued over a pole, read half a turn away
+    (longitude + 180°); wrap: columns wrap across the seam (360° images), else they are replicated.
     """
 
-    index: np.ndarray
+    rows: np.ndarray
+    half_turn: np.ndarray
+    wrap: bool
     seam_pad: int
     pad_nadir: int
 
     def apply(self, img: np.ndarray) -> np.ndarray:
-        """(H, W) or (H, W, C) image → rotated padded image."""
-        out = img.reshape(img.shape[0] * img.shape[1], -1)[self.index]
-        return out[..., 0] if img.ndim == 2 else out
+        """(H, W) or (H, W, C) image (a dtype OpenCV takes) → rotated padded image (row copies, one
+        border and one rotation: much faster than a per-pixel gather)."""
+        ext = img[self.rows]
+        if self.half_turn.any():
+            ext[self.half_turn] = np.roll(ext[self.half_turn], -(img.shape[1] // 2), axis=1)
+        border = cv2.BORDER_WRAP if self.wrap else cv2.BORDER_REPLICATE
+        return rotate_cw(cv2.copyMakeBorder(ext, 0, 0, self.seam_pad, self.seam_pad, border))
 
     def crop(self, rotated: np.ndarray, height: int, width: int) -> np.ndarray:
         """Rotated padded map → (H, W) ERP map (inverse of ``apply`` on the unpadded part)."""
-        a = rotated[self.seam_pad:self.seam_pad + width, self.pad_nadir:self.pad_nadir + height]
-        return np.ascontiguousarray(a[:, ::-1].T)
+        return rotate_ccw(rotated[self.seam_pad:self.seam_pad + width, self.pad_nadir:self.pad_nadir + height])
 
 
 def pad_rotation(rig: RigGeometry, seam_pad: int, pad_zenith: int, pad_nadir: int) -> PadRotation:
     """:class:`PadRotation` for ``rig``: wrap across the seam (360° images) and continue over a pole
     where the image reaches it and covers 360°; elsewhere the border pixel is replicated."""
-    h, w = rig.height, rig.width
+    h = rig.height
     full_lon = is_full_sphere(rig.fov_deg)
     _, _, lat0, lat1 = fov_radians(rig.fov_deg)
-    u = np.arange(-seam_pad, w + seam_pad)
-    v = np.arange(h - 1 + pad_nadir, -pad_zenith - 1, -1)  # rotated column x' ↔ ERP row
-    uu, vv = np.meshgrid(u, v, indexing="ij")
+    v = np.arange(-pad_zenith, h + pad_nadir)  # ERP row of each padded row, before the pole continuation
+    half_turn = np.zeros(v.shape, bool)
     if full_lon:
-        over_top = (vv < 0) & math.isclose(lat0, -math.pi / 2)
-        over_bottom = (vv >= h) & math.isclose(lat1, math.pi / 2)
-        vv = np.where(over_top, -1 - vv, np.where(over_bottom, 2 * h - 1 - vv, vv))
-        uu = np.where(over_top | over_bottom, uu + w // 2, uu) % w
-    vv, uu = np.clip(vv, 0, h - 1), np.clip(uu, 0, w - 1)
-    return PadRotation(index=(vv * w + uu).astype(np.intp), seam_pad=seam_pad, pad_nadir=pad_nadir)
+        over_top = (v < 0) & math.isclose(lat0, -math.pi / 2)
+        over_bottom = (v >= h) & math.isclose(lat1, math.pi / 2)
+        v = np.where(over_top, -1 - v, np.where(over_bottom, 2 * h - 1 - v, v))
+        half_turn = over_top | over_bottom
+    return PadRotation(rows=np.clip(v, 0, h - 1), half_turn=half_turn, wrap=full_lon, seam_pad=seam_pad,
+                       pad_nadir=pad_nadir)
 
 
 @dataclass
@@ -211,7 +217,7 @@ class ScaleTables:
         sgbm_ok &= disp <= self.max_disp_rows
         disp, filled, spread = fill_holes_along_columns(disp, sgbm_ok, self.rows_ok)
         valid = (sgbm_ok | filled) & self.rows_ok[:, None]
-        disp = np.where(valid, disp, 0.0).astype(np.float32)
+        disp *= valid  # 0 where invalid (disp is finite and the filling's own copy)
         if self.cfg.guided_radius:
             radius = max(1, self.cfg.guided_radius // 2 ** self.scale)
             cols = self.columns
@@ -289,9 +295,12 @@ class SgbmMatcher(StereoMatcher):
         h, w = disp.shape
         up = cv2.resize(d1, (w, h), interpolation=cv2.INTER_LINEAR) * 2 ** FUSION_SCALE
         up_ok = cv2.resize(v1.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
-        disagree = np.where(up_ok & valid, np.abs(up - disp), 0.0).astype(np.float32)
-        take = up_ok & valid & (disagree >= FUSION_AGREEMENT_PX) & (texture <= self.config.fusion_texture)
-        return np.where(take, up, disp).astype(np.float32), disagree
+        disagree = np.abs(up - disp)
+        disagree *= up_ok & valid  # 0 where either scale is invalid
+        take = (disagree >= FUSION_AGREEMENT_PX) & (texture <= self.config.fusion_texture)
+        fused = disp.copy()
+        np.copyto(fused, up, where=take)
+        return fused, disagree
 
     def match(self, top, bottom, rig, tables: SgbmTables) -> StereoResult:
         return self.match_with_features(top, bottom, rig, tables)[0]
@@ -310,14 +319,16 @@ class SgbmMatcher(StereoMatcher):
         # window filters from here on run on column-padded maps (seam-free), cropped at the end
         cols = full.columns
         bottom_f, top_f = cols.apply(grey_b.astype(np.float32)), cols.apply(grey_t.astype(np.float32))
-        texture = box(epipolar_gradient(bottom_f) ** 2, cfg.refine_window)
+        gradient = epipolar_gradient(bottom_f)
+        texture = box(np.multiply(gradient, gradient, out=gradient), cfg.refine_window)
         disagree = np.zeros_like(disp)
         if cfg.fusion_texture > 0:
             disp, disagree = self._fuse(disp, valid, pyramid, ndisp, tables, cols.crop(texture))
         disp = cols.apply(disp)
         if cfg.refine_iterations:
             disp = refine_subpixel(bottom_f, top_f, disp, tables.map_x, tables.map_y, cfg)
-        disp = np.clip(postprocess(disp, cfg), 0.0, full.max_disp_rows)
+        disp = postprocess(disp, cfg)
+        np.clip(disp, 0.0, full.max_disp_rows, out=disp)
         evidence = Evidence(disparity=disp, unmatched=cols.apply(~sgbm_ok), texture=texture,
                             residual=photometric_residual(bottom_f, top_f, disp, tables.map_x, tables.map_y,
                                                           cfg.refine_window),

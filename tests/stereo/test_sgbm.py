@@ -132,7 +132,7 @@ class TestGeometryTables:
     def test_pad_rotation_inverse_and_rotation_direction(self):
         rig = RigGeometry(8, 16, None, 0.2)
         pad = pad_rotation(rig, 3, 2, 4)
-        img = np.arange(8 * 16).reshape(8, 16)
+        img = np.arange(8 * 16, dtype=np.int32).reshape(8, 16)
         rot = pad.apply(img)
         assert rot.shape == (16 + 6, 2 + 8 + 4)
         np.testing.assert_array_equal(pad.crop(rot, 8, 16), img)
@@ -146,7 +146,7 @@ class TestGeometryTables:
         # rotated (row 3 + u, column 4 + h − 1 − v) holds ERP (u, v); test the padded cells
         rows, cols = np.meshgrid(np.arange(w + 6), np.arange(h + 6), indexing="ij")
         u_ext, v_ext = rows - 3, h - 1 + 4 - cols
-        src = pad.index
+        src = pad.apply(np.arange(h * w, dtype=np.int32).reshape(h, w))  # each cell: its source pixel
         su, sv = src % w, src // w
         ext_ray = pixel_to_ray(np.mod(u_ext, w), np.clip(v_ext, 0, h - 1), w, h)
         # an extended row beyond a pole is the mirrored row half a turn away: same polar distance
@@ -160,7 +160,7 @@ class TestGeometryTables:
     def test_partial_fov_replicates_instead_of_wrapping(self):
         rig = RigGeometry(8, 16, (-90.0, 90.0, -45.0, 45.0), 0.2)
         pad = pad_rotation(rig, 2, 2, 2)
-        su = pad.index % 16
+        su = pad.apply(np.arange(8 * 16, dtype=np.int32).reshape(8, 16)) % 16
         assert su[0].max() == 0 and su[-1].min() == 15
 
 
