@@ -226,12 +226,12 @@ def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, 
     """
     k = cfg.refine_window
     bottom_zm = bottom - box(bottom, k)
-    stacked = np.dstack([top, epipolar_gradient(top)])
+    top_gradient = epipolar_gradient(top)
     d = disparity.astype(np.float32)  # a copy: updated in place
     for _ in range(cfg.refine_iterations):
-        warped = cv2.remap(stacked, map_x, map_y + d, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-        g = warped[..., 1]
-        e = _zero_mean_error(bottom_zm, warped[..., 0], k)
+        y = map_y + d
+        g = _warp_along(top_gradient, map_x, y)
+        e = _zero_mean_error(bottom_zm, _warp_along(top, map_x, y), k)
         hess = box(g * g, k)
         step = box(g * e, k)
         step /= hess + np.float32(REFINE_EPS)
@@ -243,7 +243,9 @@ def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, 
 
 
 def _warp_along(img: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
-    """``img`` sampled bilinearly at (map_x, map_y), the border replicated."""
+    """One-channel ``img`` sampled bilinearly at (map_x, map_y), the border replicated. OpenCV 5 samples
+    a one-channel float image at the exact positions (and faster than two channels at once, whose
+    positions it rounds to 1/32 px)."""
     return cv2.remap(img, map_x, map_y, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
 
 

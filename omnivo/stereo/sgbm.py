@@ -270,8 +270,9 @@ class SgbmMatcher(StereoMatcher):
         x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(rig.height, dtype=np.float32))
         return SgbmTables(scales=scales, map_x=x, map_y=y)
 
-    def _search_range(self, pyramid: list, tables: SgbmTables) -> int:
-        """Full-resolution disparity count: min_depth's, or less when the coarse pass finds no near point."""
+    def _search_range(self, pyramid: list, tables: SgbmTables) -> float:
+        """Largest full-resolution disparity searched (px): min_depth's, or less when the coarse pass finds
+        no near point."""
         cfg = self.config
         full = tables.scales[0]
         limit = float(full.max_disp_rows.max())
@@ -283,15 +284,16 @@ class SgbmMatcher(StereoMatcher):
             if ok.any():
                 found = float(np.percentile(d[ok], cfg.coarse_percentile)) * 2 ** cfg.coarse_levels
                 limit = min(limit, found + cfg.coarse_margin)
-        return num_disparities(limit)
+        return limit
 
-    def _fuse(self, disp, valid, pyramid, ndisp, tables, texture):
-        """Take the half-resolution estimate where the scales disagree on low-texture pixels.
+    def _fuse(self, disp, valid, pyramid, limit, tables, texture):
+        """Take the half-resolution estimate where the scales disagree on low-texture pixels; its search
+        covers the same range as the full-resolution one (``limit`` px), in half as many disparities.
 
         Returns (fused disparity, scale disagreement |d_full − d_half| (px)).
         """
         half = tables.scales[FUSION_SCALE]
-        d1, v1, _, _ = half.dense(*pyramid[FUSION_SCALE], num_disparities(ndisp / 2 ** FUSION_SCALE))
+        d1, v1, _, _ = half.dense(*pyramid[FUSION_SCALE], num_disparities(limit / 2 ** FUSION_SCALE))
         h, w = disp.shape
         up = cv2.resize(d1, (w, h), interpolation=cv2.INTER_LINEAR) * 2 ** FUSION_SCALE
         up_ok = cv2.resize(v1.astype(np.uint8), (w, h), interpolation=cv2.INTER_NEAREST) > 0
@@ -313,9 +315,9 @@ class SgbmMatcher(StereoMatcher):
         for _ in range(max(tables.scales)):
             pyramid.append(tuple(cv2.pyrDown(g) for g in pyramid[-1]))
         grey_t, grey_b = pyramid[0]
-        ndisp = self._search_range(pyramid, tables)
+        limit = self._search_range(pyramid, tables)
         full = tables.scales[0]
-        disp, valid, sgbm_ok, fill_spread = full.dense(grey_t, grey_b, ndisp)
+        disp, valid, sgbm_ok, fill_spread = full.dense(grey_t, grey_b, num_disparities(limit))
         # window filters from here on run on column-padded maps (seam-free), cropped at the end
         cols = full.columns
         bottom_f, top_f = cols.apply(grey_b.astype(np.float32)), cols.apply(grey_t.astype(np.float32))
@@ -323,7 +325,7 @@ class SgbmMatcher(StereoMatcher):
         texture = box(np.multiply(gradient, gradient, out=gradient), cfg.refine_window)
         disagree = np.zeros_like(disp)
         if cfg.fusion_texture > 0:
-            disp, disagree = self._fuse(disp, valid, pyramid, ndisp, tables, cols.crop(texture))
+            disp, disagree = self._fuse(disp, valid, pyramid, limit, tables, cols.crop(texture))
         disp = cols.apply(disp)
         if cfg.refine_iterations:
             disp = refine_subpixel(bottom_f, top_f, disp, tables.map_x, tables.map_y, cfg)
