@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 from typing import ClassVar, Literal
 
 import cv2
@@ -200,9 +201,26 @@ def _running_along_columns(op: np.ufunc, values: np.ndarray, reverse: bool = Fal
     return values
 
 
+SEPARABLE_BOX_MAX = 7
+"""Float32 window means up to this size run as a separable float32 filter: 25–30 % faster than
+``cv2.blur``, which sums float maps in float64 (the means then differ by float32 rounding)."""
+
+
 def box(img: np.ndarray, size: int) -> np.ndarray:
-    """Mean over a size × size window (reflected border)."""
+    """Mean over a size × size window (reflected border); a bool or uint8 map gives a float32 mean."""
+    if img.dtype in (np.bool_, np.uint8):  # integer sums: exact, and faster than on a float32 copy
+        return cv2.boxFilter(img.view(np.uint8), cv2.CV_32F, (size, size), borderType=cv2.BORDER_REFLECT)
+    if img.dtype == np.float32 and size <= SEPARABLE_BOX_MAX:
+        kernel = _box_kernel(size)
+        return cv2.sepFilter2D(img, cv2.CV_32F, kernel, kernel, borderType=cv2.BORDER_REFLECT)
     return cv2.blur(img, (size, size), borderType=cv2.BORDER_REFLECT)
+
+
+@lru_cache(maxsize=8)
+def _box_kernel(size: int) -> np.ndarray:
+    kernel = np.full(size, 1.0 / size, np.float32)
+    kernel.setflags(write=False)
+    return kernel
 
 
 def epipolar_gradient(img: np.ndarray) -> np.ndarray:
@@ -341,7 +359,7 @@ def evidence_features(ev: Evidence, padding: "ColumnPadding | None" = None) -> l
     """
     k = EVIDENCE_WINDOW
     crop = (padding or ColumnPadding(0, False)).crop
-    unmatched = ev.unmatched.astype(np.float32)
+    unmatched = ev.unmatched
     share, mean = crop(box(unmatched, k)), crop(box(ev.disparity, k))
     mean_sq = crop(box(ev.disparity * ev.disparity, k))
     disagreement, wide = crop(box(ev.scale_disagreement, k)), crop(box(unmatched, EVIDENCE_WIDE_WINDOW))
