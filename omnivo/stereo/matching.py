@@ -386,10 +386,9 @@ def uncertainty_from_features(features: list[np.ndarray], cfg: StereoMatchingCon
     then the bias shifted so that median |error| / σ = GAUSSIAN_MEDIAN_ABS (0.6745, as for a Gaussian).
     """
     log_sigma = np.full(features[0].shape, cfg.uncertainty_bias, np.float32)
-    term = np.empty_like(log_sigma)
     for w, f in zip(cfg.uncertainty_weights, features):
         if w:
-            log_sigma += np.multiply(f, np.float32(w), out=term)
+            cv2.scaleAdd(f, w, log_sigma, dst=log_sigma)  # one pass per feature
     cv2.exp(log_sigma, dst=log_sigma)  # numpy's float32 exp is not vectorised on every CPU (5× slower)
     return np.clip(log_sigma, cfg.uncertainty_floor, UNCERTAINTY_CAP_PX, out=log_sigma)
 
@@ -416,8 +415,8 @@ class ColumnPadding:
         return out.view(np.bool_) if x.dtype == np.bool_ else out
 
     def crop(self, x: np.ndarray) -> np.ndarray:
-        """Inverse of :meth:`apply`."""
-        return np.ascontiguousarray(x[:, self.pad:x.shape[1] - self.pad]) if self.pad else x
+        """Inverse of :meth:`apply`: a view (no copy) of the unpadded columns."""
+        return x[:, self.pad:x.shape[1] - self.pad] if self.pad else x
 
 
 def rotate_cw(img: np.ndarray) -> np.ndarray:

@@ -208,9 +208,10 @@ class ScaleTables:
             self.levels[key] = SgbmLevel(pad, create_sgbm(self.cfg, ndisp), self.rig.height, self.rig.width)
         return self.levels[key]
 
-    def dense(self, grey_t: np.ndarray, grey_b: np.ndarray, ndisp: int):
+    def dense(self, grey_t: np.ndarray, grey_b: np.ndarray, ndisp: int, bottom_padded: np.ndarray | None = None):
         """SGBM → per-row range check → hole filling → guided filter, at this scale.
 
+        bottom_padded: ``self.columns.apply(grey_b.astype(np.float32))`` if the caller has it.
         Returns (disparity (h, w) float32 in this scale's px, valid, SGBM-valid, fill spread).
         """
         disp, sgbm_ok = self.level(ndisp).compute(grey_t, grey_b)
@@ -221,7 +222,9 @@ class ScaleTables:
         if self.cfg.guided_radius:
             radius = max(1, self.cfg.guided_radius // 2 ** self.scale)
             cols = self.columns
-            guide = cols.apply(grey_b.astype(np.float32) / 255.0)
+            if bottom_padded is None:
+                bottom_padded = cols.apply(grey_b.astype(np.float32))
+            guide = bottom_padded / np.float32(255.0)
             disp = cols.crop(guided_filter(guide, cols.apply(disp), radius, self.cfg.guided_eps))
         return disp, valid, sgbm_ok, spread
 
@@ -317,10 +320,10 @@ class SgbmMatcher(StereoMatcher):
         grey_t, grey_b = pyramid[0]
         limit = self._search_range(pyramid, tables)
         full = tables.scales[0]
-        disp, valid, sgbm_ok, fill_spread = full.dense(grey_t, grey_b, num_disparities(limit))
         # window filters from here on run on column-padded maps (seam-free), cropped at the end
         cols = full.columns
         bottom_f, top_f = cols.apply(grey_b.astype(np.float32)), cols.apply(grey_t.astype(np.float32))
+        disp, valid, sgbm_ok, fill_spread = full.dense(grey_t, grey_b, num_disparities(limit), bottom_f)
         gradient = epipolar_gradient(bottom_f)
         texture = box(np.multiply(gradient, gradient, out=gradient), cfg.refine_window)
         disagree = np.zeros_like(disp)
