@@ -11,7 +11,7 @@ Pipeline (on the bottom-referenced ERP grid unless said; shared steps in :mod:`.
    continues as row H − k at longitude + 180°) — so block windows and aggregation paths near the seam
    and the poles see real neighbours and the nadir side leaves room for the full disparity search.
 2. **Gain normalisation**: the top image's grey levels are scaled to the bottom's mean.
-3. **Search range**: an 8-path SGBM at 1/2^``coarse_levels`` resolution over the range of ``min_depth``
+3. **Search range**: a 3-way SGBM at 1/2^``coarse_levels`` resolution over the range of ``min_depth``
    (the largest disparity of that depth over all rows) finds this frame's range (its
    ``coarse_percentile`` + ``coarse_margin``), so a scene without near objects searches fewer disparities.
 4. **SGBM** (OpenCV) at full resolution with its left-right consistency check, uniqueness and speckle
@@ -53,8 +53,13 @@ RANGE_TOLERANCE_PX = 1.0
 COARSE_BLOCK_SIZE = 3
 """SGBM block at the coarser scales (their pixels are already 2^scale wide)."""
 
-COARSE_MODE = "hh"
-"""SGBM variant at the coarser scales: full 8-path aggregation (cheap there; better on low texture)."""
+FUSION_MODE = "hh"
+"""SGBM variant of the half-resolution fusion pass: full 8-path aggregation (better on low texture, which is
+what the fusion is for; 3-way there raises D1 by 2 % and AUSE by 6 % on held-out pairs)."""
+
+RANGE_MODE = "3way"
+"""SGBM variant of the range-finding pass (only a percentile of it is used: 3-way gives the same held-out
+figures as 8-path, for about half its time)."""
 
 FUSION_SCALE = 1
 """Pyramid scale of the second estimate used on low-texture pixels (half resolution)."""
@@ -261,17 +266,25 @@ class SgbmMatcher(StereoMatcher):
 
     def __init__(self, config=None):
         super().__init__(config)
-        self._coarse_config = replace(self.config, block_size=COARSE_BLOCK_SIZE, mode=COARSE_MODE)
         self._levels: dict[tuple, dict] = {}  # (H, W, fov) → SGBM levels shared across baselines
 
     def build_tables(self, rig: RigGeometry) -> SgbmTables:
         cfg = self.config
         used = {0, cfg.coarse_levels} | ({FUSION_SCALE} if cfg.fusion_texture > 0 else set())
         levels = self._levels.setdefault((rig.height, rig.width, rig.fov_deg), {})
-        scales = {k: scale_tables(rig, cfg if k == 0 else self._coarse_config, k, levels) for k in sorted(used)}
+        scales = {k: scale_tables(rig, self._scale_config(k), k, levels) for k in sorted(used)}
         width = rig.width + 2 * scales[0].columns.pad
         x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(rig.height, dtype=np.float32))
         return SgbmTables(scales=scales, map_x=x, map_y=y)
+
+    def _scale_config(self, scale: int) -> SgbmConfig:
+        """The SGBM settings at pyramid ``scale``: the config at full resolution, a small block and the
+        fusion's or the range pass's variant below (the fusion's where both use one scale)."""
+        cfg = self.config
+        if scale == 0:
+            return cfg
+        fusion = cfg.fusion_texture > 0 and scale == FUSION_SCALE
+        return replace(cfg, block_size=COARSE_BLOCK_SIZE, mode=FUSION_MODE if fusion else RANGE_MODE)
 
     def _search_range(self, pyramid: list, tables: SgbmTables) -> float:
         """Largest full-resolution disparity searched (px): min_depth's, or less when the coarse pass finds
