@@ -21,7 +21,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
-from typing import ClassVar, Literal
+from typing import ClassVar, Iterable, Iterator, Literal
 
 import cv2
 import numpy as np
@@ -357,18 +357,33 @@ def evidence_features(ev: Evidence, padding: "ColumnPadding | None" = None) -> l
     padding: the :class:`ColumnPadding` of the evidence maps (None: unpadded), removed once the window
     filters have run, before the per-pixel terms.
     """
+    return list(iter_evidence_features(ev, padding))
+
+
+def iter_evidence_features(ev: Evidence, padding: "ColumnPadding | None" = None) -> Iterator[np.ndarray]:
+    """:func:`evidence_features` one map at a time, each computed when asked for: a consumer that drops
+    each map before the next keeps 2–3 maps alive instead of ten (fresh large arrays cost page faults)."""
     k = EVIDENCE_WINDOW
     crop = (padding or ColumnPadding(0, False)).crop
-    unmatched = ev.unmatched
-    share, mean = crop(box(unmatched, k)), crop(box(ev.disparity, k))
-    mean_sq = crop(box(ev.disparity * ev.disparity, k))
-    disagreement, wide = crop(box(ev.scale_disagreement, k)), crop(box(unmatched, EVIDENCE_WIDE_WINDOW))
     zero, one, offset = np.float32(0.0), np.float32(1.0), np.float32(FEATURE_OFFSET_PX)
     log_d = _log(one + np.maximum(crop(ev.disparity), zero))  # log(1 + x): numpy's log1p is 6× slower
+    yield log_d
+    yield log_d * log_d
+    del log_d
+    share = crop(box(ev.unmatched, k))
+    yield share
+    yield share * share
+    del share
+    mean, mean_sq = crop(box(ev.disparity, k)), crop(box(ev.disparity * ev.disparity, k))
     mean_sq -= mean * mean
-    spread = np.sqrt(np.maximum(mean_sq, zero, out=mean_sq), out=mean_sq)
-    return [log_d, log_d * log_d, share, share * share, spread, _log(one + crop(ev.texture)),
-            _log(one + crop(ev.residual)), _log(offset + crop(ev.fill_spread)), _log(offset + disagreement), wide]
+    del mean
+    yield np.sqrt(np.maximum(mean_sq, zero, out=mean_sq), out=mean_sq)  # the disparity spread
+    del mean_sq
+    yield _log(one + crop(ev.texture))
+    yield _log(one + crop(ev.residual))
+    yield _log(offset + crop(ev.fill_spread))
+    yield _log(offset + crop(box(ev.scale_disagreement, k)))
+    yield crop(box(ev.unmatched, EVIDENCE_WIDE_WINDOW))
 
 
 def _log(x: np.ndarray) -> np.ndarray:
@@ -377,25 +392,29 @@ def _log(x: np.ndarray) -> np.ndarray:
     return cv2.log(x, dst=x)
 
 
-def uncertainty_from_features(features: list[np.ndarray], cfg: StereoMatchingConfig) -> np.ndarray:
-    """Disparity standard deviation (px) from :func:`evidence_features` → (H, W) float32.
+def uncertainty_from_features(features: Iterable[np.ndarray], cfg: StereoMatchingConfig) -> np.ndarray:
+    """Disparity standard deviation (px) from :func:`evidence_features` (or :func:`iter_evidence_features`)
+    → (H, W) float32.
 
     A log-linear model: σ = exp(bias + Σ wᵢ · featureᵢ) (:data:`EVIDENCE_FEATURES`), clipped to
     [uncertainty_floor, UNCERTAINTY_CAP_PX]. The weights and bias are fitted on tuning pairs by
     ``tools/calibrate_stereo_uncertainty.py``: least squares on log(|error| + CALIBRATION_OFFSET_PX),
     then the bias shifted so that median |error| / σ = GAUSSIAN_MEDIAN_ABS (0.6745, as for a Gaussian).
     """
-    log_sigma = np.full(features[0].shape, cfg.uncertainty_bias, np.float32)
+    log_sigma = None
     for w, f in zip(cfg.uncertainty_weights, features):
+        if log_sigma is None:
+            log_sigma = np.full(f.shape, cfg.uncertainty_bias, np.float32)
         if w:
             cv2.scaleAdd(f, w, log_sigma, dst=log_sigma)  # one pass per feature
+        del f  # an iterator's map is freed before the next is made
     cv2.exp(log_sigma, dst=log_sigma)  # numpy's float32 exp is not vectorised on every CPU (5× slower)
     return np.clip(log_sigma, cfg.uncertainty_floor, UNCERTAINTY_CAP_PX, out=log_sigma)
 
 
 def uncertainty_from_evidence(ev: Evidence, cfg: StereoMatchingConfig) -> np.ndarray:
-    """:func:`uncertainty_from_features` of :func:`evidence_features` of ``ev``."""
-    return uncertainty_from_features(evidence_features(ev), cfg)
+    """:func:`uncertainty_from_features` of the :func:`iter_evidence_features` of ``ev``."""
+    return uncertainty_from_features(iter_evidence_features(ev), cfg)
 
 
 @dataclass(frozen=True)

@@ -43,7 +43,8 @@ from ..geometry.erp import fov_radians, is_full_sphere, lat_range, polar_angle_r
 from ..geometry.spherical_stereo import depth_to_disparity
 from .base import RigGeometry, StereoMatcher, StereoResult, register, require
 from .matching import (ColumnPadding, Evidence, StereoMatchingConfig, box, create_sgbm, epipolar_gradient,
-                       evidence_features, fill_holes_along_columns, grey_pair, guided_filter, num_disparities,
+                       evidence_features, fill_holes_along_columns, grey_pair, guided_filter,
+                       iter_evidence_features, num_disparities,
                        photometric_residual, postprocess, refine_subpixel, rotate_ccw, rotate_cw,
                        sgbm_disparity, uncertainty_from_features)
 
@@ -321,11 +322,21 @@ class SgbmMatcher(StereoMatcher):
         return fused, disagree
 
     def match(self, top, bottom, rig, tables: SgbmTables) -> StereoResult:
-        return self.match_with_features(top, bottom, rig, tables)[0]
+        disp, valid, evidence = self._match(top, bottom, tables)
+        sigma = uncertainty_from_features(iter_evidence_features(evidence, tables.scales[0].columns), self.config)
+        del evidence  # its maps are freed before the result's are made
+        return StereoResult.from_disparity(disp, sigma, valid, rig.baseline, rig.fov_deg)
 
     def match_with_features(self, top, bottom, rig, tables: SgbmTables) -> tuple[StereoResult, list[np.ndarray]]:
         """:meth:`match`, also returning the uncertainty model's evidence features, (H, W) maps in
         ``matching.EVIDENCE_FEATURES`` order (used to calibrate the model)."""
+        disp, valid, evidence = self._match(top, bottom, tables)
+        features = evidence_features(evidence, tables.scales[0].columns)
+        sigma = uncertainty_from_features(features, self.config)
+        return StereoResult.from_disparity(disp, sigma, valid, rig.baseline, rig.fov_deg), features
+
+    def _match(self, top, bottom, tables: SgbmTables) -> tuple[np.ndarray, np.ndarray, Evidence]:
+        """Steps 1–7: (disparity (H, W), valid (H, W), the evidence of step 8 as column-padded maps)."""
         cfg = self.config
         pyramid = [grey_pair(top, bottom, cfg)]
         for _ in range(max(tables.scales)):
@@ -339,19 +350,18 @@ class SgbmMatcher(StereoMatcher):
         disp, valid, sgbm_ok, fill_spread = full.dense(grey_t, grey_b, num_disparities(limit), bottom_f)
         gradient = epipolar_gradient(bottom_f)
         texture = box(np.multiply(gradient, gradient, out=gradient), cfg.refine_window)
+        del gradient
         disagree = np.zeros_like(disp)
         if cfg.fusion_texture > 0:
             disp, disagree = self._fuse(disp, valid, pyramid, limit, tables, cols.crop(texture))
+        del pyramid, grey_t, grey_b  # fewer maps alive at once: fresh large arrays cost page faults
         disp = cols.apply(disp)
         if cfg.refine_iterations:
             disp = refine_subpixel(bottom_f, top_f, disp, tables.map_x, tables.map_y, cfg)
         disp = postprocess(disp, cfg)
         np.clip(disp, 0.0, full.max_disp_rows, out=disp)
-        evidence = Evidence(disparity=disp, unmatched=cols.apply(~sgbm_ok), texture=texture,
-                            residual=photometric_residual(bottom_f, top_f, disp, tables.map_x, tables.map_y,
-                                                          cfg.refine_window),
+        residual = photometric_residual(bottom_f, top_f, disp, tables.map_x, tables.map_y, cfg.refine_window)
+        del bottom_f, top_f
+        evidence = Evidence(disparity=disp, unmatched=cols.apply(~sgbm_ok), texture=texture, residual=residual,
                             fill_spread=cols.apply(fill_spread), scale_disagreement=cols.apply(disagree))
-        features = evidence_features(evidence, cols)
-        sigma = uncertainty_from_features(features, cfg)
-        result = StereoResult.from_disparity(cols.crop(disp), sigma, valid, rig.baseline, rig.fov_deg)
-        return result, features
+        return cols.crop(disp), valid, evidence
