@@ -229,7 +229,10 @@ def epipolar_gradient(img: np.ndarray) -> np.ndarray:
 
 
 def _zero_mean_error(bottom_zm: np.ndarray, warped_top: np.ndarray, window: int) -> np.ndarray:
-    return (warped_top - box(warped_top, window)) - bottom_zm
+    """(warped − its window mean) − bottom_zm, computed in ``warped_top`` (overwritten)."""
+    warped_top -= box(warped_top, window)
+    warped_top -= bottom_zm
+    return warped_top
 
 
 def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, map_x: np.ndarray,
@@ -246,17 +249,25 @@ def refine_subpixel(bottom: np.ndarray, top: np.ndarray, disparity: np.ndarray, 
     bottom_zm = bottom - box(bottom, k)
     top_gradient = epipolar_gradient(top)
     d = disparity.astype(np.float32)  # a copy: updated in place
+    y = np.empty_like(d)
     for _ in range(cfg.refine_iterations):
-        y = map_y + d
+        # the same arithmetic as hess = box(g²), step = −box(g·e) / (hess + ε), in place: the maps of an
+        # iteration are freed before the next (fresh large arrays cost page faults)
+        np.add(map_y, d, out=y)
         g = _warp_along(top_gradient, map_x, y)
         e = _zero_mean_error(bottom_zm, _warp_along(top, map_x, y), k)
-        hess = box(g * g, k)
-        step = box(g * e, k)
+        e *= g
+        step = box(e, k)
+        del e
+        g *= g
+        hess = box(g, k)
+        del g
         step /= hess + np.float32(REFINE_EPS)
         np.negative(step, out=step)
         take = (np.abs(step) <= cfg.refine_max_step) & (hess > cfg.refine_min_texture)
         step *= take  # the step where it is taken, 0 elsewhere (finite: no branchy np.where)
         d += step
+        del step, hess, take
     return d
 
 
@@ -271,7 +282,7 @@ def photometric_residual(bottom: np.ndarray, top: np.ndarray, disparity: np.ndar
                          map_y: np.ndarray, window: int) -> np.ndarray:
     """Windowed mean squared zero-mean difference between the bottom and the warped top image, (H, W)."""
     e = _zero_mean_error(bottom - box(bottom, window), _warp_along(top, map_x, map_y + disparity), window)
-    return box(e * e, window)
+    return box(np.multiply(e, e, out=e), window)
 
 
 def grey_pair(top: np.ndarray, bottom: np.ndarray, cfg: StereoMatchingConfig) -> tuple[np.ndarray, np.ndarray]:
@@ -300,9 +311,12 @@ def guided_filter(guide: np.ndarray, src: np.ndarray, radius: int, eps: float) -
     a = box(guide * src, size)
     a -= mean_i * mean_p
     a /= var_i
+    del var_i
     b = mean_p
     b -= a * mean_i
+    del mean_i
     out = box(a, size)
+    del a
     out *= guide
     out += box(b, size)
     return out
