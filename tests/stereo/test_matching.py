@@ -8,9 +8,10 @@ import pytest
 from omnivo.errors import ConfigError
 from omnivo.geometry.spherical_stereo import disparity_px_to_depth
 from omnivo.stereo.base import radial_depth
-from omnivo.stereo.matching import (EVIDENCE_FEATURES, ColumnPadding, Evidence, StereoMatchingConfig, evidence_features,
-                                    fill_holes_along_columns, guided_filter, photometric_residual, refine_subpixel,
-                                    uncertainty_from_evidence)
+from omnivo.stereo.matching import (EVIDENCE_FEATURES, ColumnPadding, Evidence, StereoMatchingConfig, box,
+                                    evidence_features, fill_holes_along_columns, guided_filter, iter_evidence_features,
+                                    photometric_residual, refine_subpixel, uncertainty_from_evidence,
+                                    uncertainty_from_features)
 
 
 class TestFillHoles:
@@ -119,6 +120,43 @@ class TestUncertaintyModel:
     def test_weights_length_checked(self):
         with pytest.raises(ConfigError, match="uncertainty_weights"):
             StereoMatchingConfig(uncertainty_weights=(1.0, 2.0))
+
+    def test_streamed_features_equal_the_list(self):
+        rng = np.random.default_rng(3)
+        ev = self._evidence(rng.random((32, 32)) > 0.7)
+        ev.disparity = (rng.random((32, 32)) * 9).astype(np.float32)
+        padding = ColumnPadding(4, True)
+        padded = Evidence(*(padding.apply(getattr(ev, k)) for k in ("disparity", "unmatched", "texture", "residual",
+                                                                    "fill_spread", "scale_disagreement")))
+        listed = evidence_features(padded, padding)
+        streamed = list(iter_evidence_features(padded, padding))
+        assert len(streamed) == len(EVIDENCE_FEATURES)
+        for a, b in zip(listed, streamed):
+            assert a.shape == (32, 32)
+            np.testing.assert_array_equal(a, b)
+        cfg = StereoMatchingConfig()
+        np.testing.assert_array_equal(uncertainty_from_features(iter(streamed), cfg),
+                                      uncertainty_from_features(listed, cfg))
+
+
+class TestBox:
+    def test_known_means(self):
+        img = np.zeros((9, 9), np.float32)
+        img[4, 4] = 25.0
+        out = box(img, 5)
+        assert out[4, 4] == pytest.approx(1.0, rel=1e-6)
+        assert out[2:7, 2:7] == pytest.approx(np.ones((5, 5)), rel=1e-6)
+        assert out[0, 0] == 0.0
+
+    @pytest.mark.parametrize("size", [5, 7, 9, 31])
+    def test_float_and_mask_paths_agree_with_the_float64_mean(self, size):
+        rng = np.random.default_rng(size)
+        img = (rng.random((40, 50)) * 100).astype(np.float32)
+        mask = rng.random((40, 50)) > 0.5
+        ref = box(img.astype(np.float64), size)  # float64 maps: OpenCV's blur
+        np.testing.assert_allclose(box(img, size), ref, rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(box(mask, size), box(mask.astype(np.float64), size), rtol=1e-6, atol=1e-7)
+        assert box(mask, size).dtype == np.float32
 
 
 class TestRadialDepth:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -11,7 +12,8 @@ import omnivo.stereo as stereo
 from omnivo.geometry.erp import pixel_to_ray, polar_angle_rows
 from omnivo.io.calib import Calib
 from omnivo.stereo.base import RigGeometry
-from omnivo.stereo.sgbm import max_disparity_rows, pad_rotation, polar_valid_rows
+from omnivo.stereo.matching import grey_pair, num_disparities
+from omnivo.stereo.sgbm import FUSION_SCALE, max_disparity_rows, pad_rotation, polar_valid_rows
 from stereo_scene import Scene, render_pair
 
 from conftest import BASELINE, ENCLOSING_RADIUS
@@ -47,6 +49,30 @@ class TestRecoversRenderedDisparity:
         e, u = np.abs(r.disparity - gt)[r.valid], r.uncertainty[r.valid]
         confident = u <= np.median(u)
         assert e[confident].mean() <= 0.6 * e.mean()
+
+
+class TestPasses:
+    def test_range_pass_is_3way_fusion_pass_8path(self):
+        m = stereo.load("sgbm")
+        assert m._scale_config(0) is m.config
+        assert m._scale_config(FUSION_SCALE).mode == "hh"
+        assert m._scale_config(m.config.coarse_levels).mode == "3way"
+        assert stereo.load("sgbm", coarse_levels=FUSION_SCALE)._scale_config(FUSION_SCALE).mode == "hh"
+        assert stereo.load("sgbm", coarse_levels=1, fusion_texture=0)._scale_config(1).mode == "3way"
+
+    def test_fusion_searches_the_frame_range_in_half_the_disparities(self, room_pair):
+        top, bottom, _, _, calib = room_pair
+        m = stereo.load("sgbm")
+        m(top, bottom, calib)
+        tables = next(iter(m._tables.values()))
+        pyramid = [grey_pair(top, bottom, m.config)]
+        for _ in range(max(tables.scales)):
+            pyramid.append(tuple(cv2.pyrDown(g) for g in pyramid[-1]))
+        limit = m._search_range(pyramid, tables)
+        levels = set(next(iter(m._levels.values())))
+        assert (0, num_disparities(limit)) in levels
+        assert (FUSION_SCALE, num_disparities(limit / 2)) in levels
+        assert num_disparities(limit / 2) * 2 ** FUSION_SCALE >= limit
 
 
 class TestConstantDepth:
