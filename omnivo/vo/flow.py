@@ -8,6 +8,11 @@ A flow backend maps a batch of image pairs to flow fields::
 ``f[b, y, x] = (dx, dy)``: the pixel (x, y) of ``images_0[b]`` moves to (x + dx, y + dy) in
 ``images_1[b]``.  A learned model implements :class:`OpticalFlow` (batched, so it can run all the
 cubemap faces at once) and registers itself with :func:`register_flow`.
+
+A backend that estimates the flow on a level of an image pyramid may also offer
+``coarser_levels`` (how many levels it can give up) and ``coarser(k)``: the same flow for images
+halved ``k`` times, estimated on the same (absolute) resolution, so the finer levels it never
+estimates on are not built (:class:`DISFlow`: its finest scale lowered by ``k``).
 """
 
 from __future__ import annotations
@@ -36,11 +41,25 @@ class OpticalFlow(Protocol):
 class DISFlow:
     """OpenCV's Dense Inverse Search flow, one face at a time (the CPU default)."""
 
-    def __init__(self, preset: str = "fast"):
+    def __init__(self, preset: str = "fast", finer_levels_dropped: int = 0):
         if preset not in DIS_PRESETS:
             raise ConfigError(f"flow.preset: unknown DIS preset '{preset}' (known: {', '.join(DIS_PRESETS)})")
         self.preset = preset
         self._dis = cv2.DISOpticalFlow_create(DIS_PRESETS[preset])
+        self._dropped = finer_levels_dropped
+        if finer_levels_dropped:
+            self._dis.setFinestScale(self._dis.getFinestScale() - finer_levels_dropped)
+
+    @property
+    def coarser_levels(self) -> int:
+        """How many times the images may be halved with the flow's resolution kept (the finest scale)."""
+        return self._dis.getFinestScale()
+
+    def coarser(self, levels: int) -> "DISFlow":
+        """The same preset for images halved ``levels`` times: its finest scale that much lower."""
+        if not 0 <= levels <= self.coarser_levels:
+            raise ValueError(f"DIS can drop 0 … {self.coarser_levels} levels, not {levels}")
+        return DISFlow(self.preset, self._dropped + levels)
 
     def __call__(self, images_0: np.ndarray, images_1: np.ndarray) -> np.ndarray:
         a, b = np.asarray(images_0), np.asarray(images_1)

@@ -34,12 +34,23 @@ LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
 """Lucas-Kanade refinement: at most 20 iterations or a step below 0.01 px."""
 GREY_SCALE = 1.0 / 255.0
 """uint8 grey → [0, 1] before the corner score, so ``min_corner_score`` is image-independent."""
+SOBEL_APERTURE = 3
+"""``cv2.cornerMinEigenVal``'s default Sobel aperture (its derivatives reach this many pixels across)."""
 
 
 def auto_face_size(erp_width: int, face_fov_deg: float) -> int:
     """Face side whose centre pixel spans the ERP's angular pixel size (2π / W)."""
     focal = erp_width / (2.0 * math.pi)
     return int(round(2.0 * focal * math.tan(math.radians(face_fov_deg) / 2.0)))
+
+
+def _flow_halvings(size: int, max_size: int, max_halvings: int) -> int:
+    """How many times a flow face of ``size`` pixels is halved to fit ``max_size`` (0 = no limit),
+    at most ``max_halvings``."""
+    k = 0
+    while max_size and k < max_halvings and size / 2 ** k > max_size:
+        k += 1
+    return k
 
 
 @dataclass
@@ -123,7 +134,12 @@ class CubemapMatcher:
         self._cell = core_px // cfg.grid_cells
         self._grid_px = self._cell * cfg.grid_cells
         self._valid_core = self._face_ok[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
-        self._flow_size = max(1, int(round(size * cfg.flow_scale)))
+        self._score_slice = self._score_window()
+        flow_size = max(1, int(round(size * cfg.flow_scale)))
+        levels = _flow_halvings(flow_size, cfg.flow_max_size, getattr(flow, "coarser_levels", 0))
+        if levels:
+            self.flow = flow.coarser(levels)
+        self._flow_size = max(1, int(round(size * cfg.flow_scale / 2 ** levels)))
 
     @property
     def face_size(self) -> int:
@@ -135,6 +151,14 @@ class CubemapMatcher:
         lo = int(math.ceil(self.cube.center - half))
         hi = int(math.floor(self.cube.center + half)) + 1
         return slice(max(lo, 0), min(hi, self.cube.face_size))
+
+    def _score_window(self) -> slice:
+        """Face pixel range of the corner scores: the keypoint grid and the pixels the structure tensor
+        reads around it (its block and the Sobel aperture), so that the scores of the grid are those of
+        the whole face."""
+        reach = self.cfg.corner_block_size // 2 + SOBEL_APERTURE // 2 + 1
+        lo = self._core.start
+        return slice(max(lo - reach, 0), min(lo + self._grid_px + reach, self.face_size))
 
     def grey_faces(self, rgb: np.ndarray) -> np.ndarray:
         """ERP RGB (H, W, 3) uint8 → grey faces (6, N, N) uint8, smoothed by ``blur_sigma_px``."""
@@ -171,9 +195,11 @@ class CubemapMatcher:
         faces: (6, N, N) uint8.  Returns (face (K,) int, xy (K, 2) float face pixel coordinates).
         """
         g, c, lo = self.cfg.grid_cells, self._cell, self._core.start
-        scores = np.stack([cv2.cornerMinEigenVal(f.astype(np.float32) * GREY_SCALE, self.cfg.corner_block_size)
-                           for f in faces])
-        core = scores[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
+        win = self._score_slice
+        grey = faces[:, win, win].astype(np.float32) * np.float32(GREY_SCALE)
+        scores = np.stack([cv2.cornerMinEigenVal(f, self.cfg.corner_block_size) for f in grey])
+        k = lo - win.start
+        core = scores[:, k:k + self._grid_px, k:k + self._grid_px]
         core = np.where(self._valid_core, core, -np.inf)
         cells = core.reshape(NUM_FACES, g, c, g, c).transpose(0, 1, 3, 2, 4).reshape(NUM_FACES, g, g, c * c)
         best = cells.argmax(-1)

@@ -29,6 +29,21 @@ class TestDISFlow:
         inner = f[0, 16:-16, 16:-16]
         np.testing.assert_allclose(np.median(inner.reshape(-1, 2), axis=0), [2.4, -1.3], atol=0.15)
 
+    def test_coarser_flow_on_halved_images_keeps_the_resolution(self):
+        rng = np.random.default_rng(1)
+        a = textured(rng, 192)
+        b = shift(a, 4.8, -2.6)
+        to8 = lambda x: np.clip(x * 4 - 384, 0, 255).astype(np.uint8)
+        half = lambda x: cv2.resize(to8(x), (96, 96), interpolation=cv2.INTER_AREA)[None]
+        dis = DISFlow("ultrafast")
+        coarse = dis.coarser(1)
+        assert (dis.coarser_levels, coarse.coarser_levels) == (2, 1)
+        f = coarse(half(a), half(b))
+        assert f.shape == (1, 96, 96, 2)
+        np.testing.assert_allclose(np.median(f[0, 16:-16, 16:-16].reshape(-1, 2), axis=0), [2.4, -1.3], atol=0.15)
+        with pytest.raises(ValueError, match="levels"):
+            coarse.coarser(2)
+
     def test_rejects_bad_input(self):
         with pytest.raises(ValueError):
             DISFlow()(np.zeros((2, 8, 8), np.uint8), np.zeros((2, 8, 9), np.uint8))

@@ -1,5 +1,6 @@
 """Cubemap flow matching on a rendered pair, checked against ground-truth depth and pose."""
 
+import cv2
 import numpy as np
 import pytest
 
@@ -7,7 +8,7 @@ from omnivo.geometry.cubemap import NUM_FACES, ray_to_face_pixel
 from omnivo.geometry.poses import exp_so3, invert, make_pose, transform_points
 from omnivo.vo.config import FlowConfig, MatchingConfig
 from omnivo.vo.flow import make_flow
-from omnivo.vo.matching import CubemapMatcher, auto_face_size
+from omnivo.vo.matching import GREY_SCALE, CubemapMatcher, auto_face_size
 
 from vo_scene import BoxRoom
 
@@ -55,6 +56,40 @@ class TestKeypoints:
         face, _, _, _ = ray_to_face_pixel(v.kp_rays, m.cube)  # the most aligned face of each keypoint ray
         np.testing.assert_array_equal(face, v.kp_face)
         np.testing.assert_allclose(np.linalg.norm(v.kp_rays, axis=1), 1.0)
+
+
+    def test_scores_on_the_grid_window_equal_the_whole_face_scores(self, pair):
+        m = CubemapMatcher(SHARP, H, W, None, make_flow(FlowConfig()))
+        faces = m.grey_faces(pair[3])
+        face, xy = m.keypoints(faces)
+        whole = np.stack([cv2.cornerMinEigenVal(f.astype(np.float32) * GREY_SCALE, SHARP.corner_block_size)
+                          for f in faces])
+        g, c, lo = SHARP.grid_cells, m._cell, m._core.start
+        cells = whole[:, lo:lo + g * c, lo:lo + g * c].reshape(NUM_FACES, g, c, g, c)
+        best = cells.transpose(0, 1, 3, 2, 4).reshape(NUM_FACES, g, g, c * c).argmax(-1)
+        gy, gx = (xy[:, 1].astype(int) - lo) // c, (xy[:, 0].astype(int) - lo) // c
+        b = best[face, gy, gx]
+        np.testing.assert_array_equal(xy, np.stack([lo + gx * c + b % c, lo + gy * c + b // c], -1))
+        assert len(face) > 0.9 * NUM_FACES * g * g
+
+
+class TestFlowResolution:
+    def test_large_flow_faces_are_halved_and_dis_keeps_its_resolution(self):
+        flow = make_flow(FlowConfig())
+        full = CubemapMatcher(MatchingConfig(flow_max_size=0), H, W, None, flow)
+        capped = CubemapMatcher(MatchingConfig(flow_max_size=full._flow_size // 2), H, W, None, flow)
+        assert capped._flow_size == round(full.face_size * 0.25)
+        assert capped.flow.coarser_levels == flow.coarser_levels - 1
+        assert full.flow is flow
+
+    def test_halved_flow_matches_as_well(self, pair):
+        room, T0, T1, b0, b1 = pair
+        m = CubemapMatcher(MatchingConfig(blur_sigma_px=0.0, flow_max_size=24), H, W, None, make_flow(FlowConfig()))
+        v0 = m.view(b0)
+        res = m.match(v0, m.view(b1))
+        assert len(res) > 0.8 * v0.num_keypoints
+        err = angle_px(res.rays_tgt, true_target_rays(room, T0, T1, res.rays_ref))
+        assert np.median(err) < 0.15 and np.percentile(err, 95) < 0.6
 
 
 class TestMatch:
