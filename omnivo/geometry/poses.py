@@ -6,6 +6,8 @@ Naming: ``T_a_b`` maps points from frame b to frame a (``p_a = T_a_b @ p_b``).  
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
@@ -95,12 +97,35 @@ def exp_so3(omega: np.ndarray) -> np.ndarray:
     return Rotation.from_rotvec(w.reshape(-1, 3)).as_matrix().reshape(w.shape[:-1] + (3, 3))
 
 
+SMALL_ANGLE_RAD = 1e-8
+"""Below this rotation angle Rodrigues' formula is taken to first order (sin θ / θ = 1 up to rounding)."""
+
+
+def _rodrigues(omega) -> np.ndarray:
+    """One rotation vector (3,) → its rotation matrix (3, 3) by Rodrigues' formula (plain floats: a
+    few microseconds, against 60 for scipy's ``Rotation``; the two agree to rounding)."""
+    x, y, z = (float(c) for c in omega)
+    theta = math.sqrt(x * x + y * y + z * z)
+    if theta < SMALL_ANGLE_RAD:
+        a, b = 1.0, 0.5
+    else:
+        a, b = math.sin(theta) / theta, (1.0 - math.cos(theta)) / (theta * theta)
+    xx, yy, zz, xy, xz, yz = x * x, y * y, z * z, x * y, x * z, y * z
+    return np.array([[1.0 - b * (yy + zz), b * xy - a * z, b * xz + a * y],
+                     [b * xy + a * z, 1.0 - b * (xx + zz), b * yz - a * x],
+                     [b * xz - a * y, b * yz + a * x, 1.0 - b * (xx + yy)]])
+
+
 def retract(T: np.ndarray, delta: np.ndarray) -> np.ndarray:
     """T · Exp(δ) for a pose T (4, 4) and a tangent step δ = (ω, v) (6,) with the translation part
     taken to first order: R ← R Exp(ω), t ← t + R v (the Gauss-Newton update of the right
     perturbation, as GTSAM's Pose3 retract)."""
     R = T[:3, :3]
-    return make_pose(R @ exp_so3(delta[:3]), T[:3, 3] + R @ delta[3:6])
+    out = np.zeros((4, 4))
+    out[:3, :3] = R @ _rodrigues(delta[:3])
+    out[:3, 3] = T[:3, 3] + R @ delta[3:6]
+    out[3, 3] = 1.0
+    return out
 
 
 def adjoint(T: np.ndarray) -> np.ndarray:

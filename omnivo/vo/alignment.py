@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import lapack
 
 from omnivo.geometry.poses import make_pose, retract, skew
 from .config import AlignmentConfig
@@ -76,24 +77,33 @@ def kabsch(points_src: np.ndarray, points_dst: np.ndarray, weights: np.ndarray |
     return make_pose(R, t)
 
 
+_ADJUGATE = tuple(np.array(i) for i in ([4, 2, 1, 0, 1, 0], [8, 5, 5, 8, 2, 4],
+                                            [5, 1, 2, 2, 0, 1], [5, 8, 4, 2, 5, 1]))
+"""Flat (row-major 3×3) indices a, b, c, d of the six distinct adjugate entries a·b − c·d of a
+symmetric matrix, in the order (0,0), (0,1), (0,2), (1,1), (1,2), (2,2)."""
+_SYMMETRIC = np.array([0, 1, 2, 1, 3, 4, 2, 4, 5])
+"""The 3×3 entries (row-major) from those six."""
+
+
 def inv_sym3(C: np.ndarray) -> np.ndarray:
     """Inverses of symmetric positive definite 3×3 matrices (N, 3, 3) by the adjugate (vectorised)."""
-    a, b, c = C[:, 0, 0], C[:, 0, 1], C[:, 0, 2]
-    d, e, f = C[:, 1, 1], C[:, 1, 2], C[:, 2, 2]
-    A = d * f - e * e
-    B = c * e - b * f
-    G = b * e - c * d
-    D = a * f - c * c
-    E = b * c - a * e
-    F = a * d - b * b
-    det = a * A + b * B + c * G
-    out = np.stack([A, B, G, B, D, E, G, E, F], axis=-1).reshape(-1, 3, 3)
-    return out / det[:, None, None]
+    flat = C.reshape(-1, 9)
+    a, b, c, d = _ADJUGATE
+    adj = flat[:, a] * flat[:, b] - flat[:, c] * flat[:, d]
+    det = flat[:, 0] * adj[:, 0] + flat[:, 1] * adj[:, 1] + flat[:, 2] * adj[:, 2]
+    return (adj / det[:, None])[:, _SYMMETRIC].reshape(-1, 3, 3)
+
+
+def rotate_covariances(R: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """R Σ Rᵀ for symmetric covariances (N, 3, 3) and one rotation (3, 3) → (N, 3, 3), as two
+    (3N, 3) × (3, 3) products (several times faster than the stacked ``R @ cov @ R.T``)."""
+    Y = (cov.reshape(-1, 3) @ R.T).reshape(-1, 3, 3)          # Σ Rᵀ, whose transpose is R Σ
+    return (Y.transpose(0, 2, 1).reshape(-1, 3) @ R.T).reshape(-1, 3, 3)
 
 
 def residual_information(cov_src: np.ndarray, cov_dst: np.ndarray, R: np.ndarray) -> np.ndarray:
     """Information matrices (N, 3, 3) of residuals ``q − (R p + t)``: ``(Σ_q + R Σ_p Rᵀ)⁻¹``."""
-    return inv_sym3(cov_dst + R @ cov_src @ R.T)
+    return inv_sym3(cov_dst + rotate_covariances(R, cov_src))
 
 
 def _quadratic_form(e: np.ndarray, W: np.ndarray) -> np.ndarray:
@@ -173,10 +183,20 @@ def ransac_kabsch(points_src: np.ndarray, points_dst: np.ndarray, information: n
     return best_T, best_inl
 
 
-def _jacobian(T, p):
-    """∂(R p + t)/∂(ω, v) for the right perturbation T · Exp(δ): (N, 3, 6)."""
-    R = T[:3, :3]
-    return np.concatenate([R @ skew(p), np.broadcast_to(-R, p.shape[:1] + (3, 3))], axis=-1)
+def _jacobian_basis(p):
+    """[[p]×, −I] (N, 3, 6) of points p (N, 3): the Jacobian of :func:`_jacobian` is R times it."""
+    K = np.zeros(p.shape[:1] + (3, 6))
+    K[:, :, :3] = skew(p)
+    K[:, [0, 1, 2], [3, 4, 5]] = -1.0
+    return K
+
+
+def _jacobian(T, p, basis=None):
+    """∂(R p + t)/∂(ω, v) for the right perturbation T · Exp(δ): (N, 3, 6) (``basis``: the points'
+    :func:`_jacobian_basis`, when at hand)."""
+    K = _jacobian_basis(p) if basis is None else basis
+    J = T[:3, :3] @ K.transpose(1, 0, 2).reshape(3, -1)   # one (3, 3) × (3, 6N) product
+    return J.reshape(3, -1, 6).transpose(1, 0, 2)
 
 
 def _residuals(T, p, q, cov_p, cov_q):
@@ -193,9 +213,9 @@ def _weighted_hessian(J, W, w):
     return J.reshape(-1, 6).T @ WJ.reshape(-1, 6), WJ
 
 
-def _normal_equations(T, p, q, cov_p, cov_q, loss, scale):
+def _normal_equations(T, p, q, cov_p, cov_q, loss, scale, basis=None):
     e, W, s = _residuals(T, p, q, cov_p, cov_q)
-    H, WJ = _weighted_hessian(_jacobian(T, p), W, robust_weights(s, loss, scale))
+    H, WJ = _weighted_hessian(_jacobian(T, p, basis), W, robust_weights(s, loss, scale))
     g = WJ.reshape(-1, 6).T @ e.reshape(-1)
     return H, g, s
 
@@ -227,6 +247,16 @@ def _sandwich(e, W, s, J, loss: str, scale: float) -> np.ndarray:
     return sandwich_product(A, B, H)
 
 
+def solve(H: np.ndarray, g: np.ndarray) -> np.ndarray:
+    """x with H x = g for one small system (k, k), (k,): LAPACK's ``gesv`` as ``np.linalg.solve``
+    (the same numbers) without its per-call checks (4 against 17 µs; a Gauss-Newton step is one).
+    LinAlgError for a singular H."""
+    _, _, x, info = lapack.dgesv(H, g)
+    if info > 0:
+        raise np.linalg.LinAlgError("Singular matrix")
+    return x
+
+
 def sandwich_product(A: np.ndarray, B: np.ndarray, H: np.ndarray) -> np.ndarray:
     """A⁻¹ B A⁻¹ᵀ of an M-estimator (A the exact Hessian of the robust cost, B the gradients'
     scatter), with the weighted normal equations H as A where A is not positive definite (a
@@ -237,6 +267,22 @@ def sandwich_product(A: np.ndarray, B: np.ndarray, H: np.ndarray) -> np.ndarray:
     return A_inv @ B @ A_inv.T
 
 
+def gauss_newton_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentConfig,
+                     step_tol: float = GN_STEP_TOL) -> np.ndarray:
+    """The pose T_dst_src (4, 4) of :func:`refine_se3`'s robust weighted Gauss-Newton from ``T_init``,
+    without the covariance: until the squared step norm is below ``step_tol`` or ``cfg.iterations``."""
+    T = np.array(T_init, dtype=np.float64)
+    basis = _jacobian_basis(points_src)
+    for _ in range(cfg.iterations):
+        H, g, _ = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
+                                    cfg.robust_loss, cfg.robust_scale, basis)
+        delta = -solve(H, g)
+        T = retract(T, delta)
+        if float(delta @ delta) < step_tol:
+            break
+    return T
+
+
 def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentConfig):
     """Robust weighted Gauss-Newton on SE(3) from ``T_init`` (all points are used, with weights).
 
@@ -244,14 +290,7 @@ def refine_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg: AlignmentC
     The covariance follows ``cfg.covariance``: ``sandwich`` (:func:`sandwich_covariance`) or
     ``hessian``, H⁻¹ of the final weighted normal equations.
     """
-    T = np.array(T_init, dtype=np.float64)
-    for _ in range(cfg.iterations):
-        H, g, _ = _normal_equations(T, points_src, points_dst, cov_src, cov_dst,
-                                    cfg.robust_loss, cfg.robust_scale)
-        delta = -np.linalg.solve(H, g)
-        T = retract(T, delta)
-        if float(delta @ delta) < GN_STEP_TOL:
-            break
+    T = gauss_newton_se3(points_src, points_dst, cov_src, cov_dst, T_init, cfg)
     e, W, s = _residuals(T, points_src, points_dst, cov_src, cov_dst)
     J = _jacobian(T, points_src)
     if cfg.covariance == "sandwich":
@@ -289,8 +328,11 @@ def align(points_src: np.ndarray, points_dst: np.ndarray, cov_src: np.ndarray, c
     if inl.sum() < cfg.min_inliers:
         fail.reason = f"RANSAC found {int(inl.sum())} inliers < {cfg.min_inliers}"
         return fail
-    for _ in range(2):  # refine on the inliers, re-classify with the refined pose, refine again
-        T, cov, s = refine_se3(p[inl], q[inl], cov_src[inl], cov_dst[inl], T, cfg)
+    for final in (False, True):  # refine on the inliers, re-classify with the refined pose, refine again
+        if final:
+            T, cov, s = refine_se3(p[inl], q[inl], cov_src[inl], cov_dst[inl], T, cfg)
+        else:  # only its pose is used
+            T = gauss_newton_se3(p[inl], q[inl], cov_src[inl], cov_dst[inl], T, cfg)
         info = residual_information(cov_src, cov_dst, T[:3, :3])
         inl = mahalanobis_sq(T, p, q, info) < cfg.inlier_chi2
         if inl.sum() < cfg.min_inliers:

@@ -27,7 +27,7 @@ import numpy as np
 from omnivo.geometry.bilinear import bilinear_taps
 from omnivo.geometry.erp import is_full_sphere, point_to_pixel_jacobian, ray_grid
 from omnivo.geometry.poses import invert, retract, rotation_angle
-from .alignment import GN_STEP_TOL, influence_slope, robust_weights, sandwich_product
+from .alignment import GN_STEP_TOL, influence_slope, robust_weights, sandwich_product, solve
 from .config import PhotometricConfig
 from .lifting import depth_sigma
 
@@ -280,7 +280,7 @@ def refine(ref: PhotometricFrame, cur: PhotometricFrame, T_ref_cur_init: np.ndar
         if P is not None:
             H[:6, :6] += P
             g[:6] += P @ _tangent(T0, T)
-        delta = -np.linalg.solve(H, g)
+        delta = -solve(H, g)
         T = retract(T, delta[:6])
         gain, bias = gain + delta[6], bias + delta[7]
         if float(delta[:6] @ delta[:6]) < GN_STEP_TOL:

@@ -131,6 +131,13 @@ class TestRetract:
         np.testing.assert_allclose(retract(T, delta), T @ make_pose(exp_so3(delta[:3]), delta[3:]), atol=1e-12)
         np.testing.assert_allclose(retract(T, np.zeros(6)), T, atol=1e-15)
 
+    @pytest.mark.parametrize("angle", [1e-12, 1e-7, 1e-3, 1.0, 3.0])
+    def test_rotation_step_agrees_with_exp_so3_at_every_angle(self, angle):
+        axis = np.array([1.0, -2.0, 0.5]) / np.linalg.norm([1.0, -2.0, 0.5])
+        delta = np.r_[angle * axis, 0.1, 0.2, 0.3]
+        np.testing.assert_allclose(retract(np.eye(4), delta)[:3, :3], exp_so3(delta[:3]), atol=1e-15)
+        np.testing.assert_array_equal(retract(np.eye(4), delta)[3], [0.0, 0.0, 0.0, 1.0])
+
 
 class TestAdjoint:
     @given(seeds)

@@ -1,9 +1,10 @@
 import numpy as np
 import pytest
 
-from omnivo.geometry.poses import invert, log_so3, rotation_angle, transform_points
-from omnivo.vo.alignment import (align, influence_slope, inv_sym3, kabsch, mahalanobis_sq, residual_information,
-                                 robust_weights, sandwich_covariance, variance_factor)
+from omnivo.geometry.poses import exp_so3, invert, log_so3, make_pose, rotation_angle, transform_points
+from omnivo.vo.alignment import (align, gauss_newton_se3, influence_slope, inv_sym3, kabsch, mahalanobis_sq,
+                                 refine_se3, residual_information, robust_weights, rotate_covariances,
+                                 sandwich_covariance, solve, variance_factor)
 from omnivo.vo.config import AlignmentConfig
 
 from vo_synthetic import matched_points, random_motion
@@ -56,6 +57,37 @@ class TestInvSym3:
         A = rng.normal(size=(20, 3, 3))
         C = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(3)
         np.testing.assert_allclose(inv_sym3(C), np.linalg.inv(C), rtol=1e-9, atol=1e-12)
+
+
+class TestRotateCovariances:
+    def test_matches_the_stacked_product(self):
+        rng = np.random.default_rng(9)
+        A = rng.normal(size=(11, 3, 3))
+        C = A @ np.swapaxes(A, 1, 2)
+        R = exp_so3(rng.normal(size=3))
+        np.testing.assert_allclose(rotate_covariances(R, C), R @ C @ R.T, rtol=1e-13, atol=1e-14)
+
+
+class TestSolve:
+    def test_matches_numpy_and_refuses_a_singular_matrix(self):
+        rng = np.random.default_rng(10)
+        A = rng.normal(size=(12, 6))
+        H, g = A.T @ A, rng.normal(size=6)
+        np.testing.assert_array_equal(solve(H, g), np.linalg.solve(H, g))
+        with pytest.raises(np.linalg.LinAlgError):
+            solve(np.zeros((6, 6)), g)
+
+
+class TestGaussNewton:
+    def test_is_the_pose_of_refine_se3(self):
+        rng = np.random.default_rng(11)
+        T_true = random_motion(rng)
+        p, q, cp, cq = matched_points(rng, T_true, 60)[:4]
+        cfg = AlignmentConfig()
+        T0 = T_true @ make_pose(exp_so3([0.01, -0.02, 0.01]), [0.02, 0.0, -0.01])
+        T = gauss_newton_se3(p, q, cp, cq, T0, cfg)
+        np.testing.assert_array_equal(T, refine_se3(p, q, cp, cq, T0, cfg)[0])
+        assert rotation_angle(invert(T) @ T_true) < 1e-3
 
 
 class TestVarianceFactor:
