@@ -29,13 +29,21 @@ def _torch_ns():
     )
 
 
+def _np_unbind(x: np.ndarray, axis: int) -> tuple:
+    """The slices of x along ``axis`` (views); the last axis by plain indexing (4 against 16 µs
+    for ``np.moveaxis``, on the few-hundred-point arrays of the tracker)."""
+    if axis == -1:
+        return tuple(x[..., i] for i in range(x.shape[-1]))
+    return tuple(np.moveaxis(x, axis, 0))
+
+
 _NP = SimpleNamespace(
     name="numpy",
     sin=np.sin, cos=np.cos, tan=np.tan, atan2=np.arctan2, asin=np.arcsin, acos=np.arccos,
     sqrt=np.sqrt, clip=np.clip, where=np.where, abs=np.abs,
     sum=lambda x, axis, keepdims=False: np.sum(x, axis=axis, keepdims=keepdims),
     stack=lambda xs, axis: np.stack(xs, axis=axis),
-    unbind=lambda x, axis: tuple(np.moveaxis(x, axis, 0)),
+    unbind=_np_unbind,
     matmul=np.matmul, swap_last=lambda x: np.swapaxes(x, -1, -2),
 )
 
@@ -53,7 +61,7 @@ def as_float(x):
     if is_torch(x):
         return x if x.is_floating_point() else x.float()
     x = np.asarray(x)
-    return x if np.issubdtype(x.dtype, np.floating) else x.astype(np.float64)
+    return x if x.dtype.kind == "f" else x.astype(np.float64)   # kind "f": numpy's floating types
 
 
 PI = math.pi

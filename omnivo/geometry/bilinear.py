@@ -63,9 +63,20 @@ class BilinearTaps:
         """(4, N[, C]) values at (v0, u0), (v0, u1), (v1, u0), (v1, u1) of ``maps`` (H, W[, C]), or of
         ``maps[index]`` for a batch (B, H, W[, C]) with ``index`` (N,) int; the maps' dtype."""
         (v0, v1), (u0, u1) = self.rows, self.cols
-        batch = () if index is None else (index,)
-        return np.stack([maps[batch + (v0, u0)], maps[batch + (v0, u1)], maps[batch + (v1, u0)],
-                         maps[batch + (v1, u1)]])
+        maps = np.asarray(maps)
+        lead = 1 if index is None else 2
+        if not maps.flags.c_contiguous:
+            batch = () if index is None else (index,)
+            return np.stack([maps[batch + (v0, u0)], maps[batch + (v0, u1)], maps[batch + (v1, u0)],
+                             maps[batch + (v1, u1)]])
+        h, w = maps.shape[lead - 1:lead + 1]
+        base0, base1 = v0 * w, v1 * w
+        if index is not None:
+            offset = index * (h * w)
+            base0, base1 = base0 + offset, base1 + offset
+        flat = np.stack([base0 + u0, base0 + u1, base1 + u0, base1 + u1])     # (4, N) pixel indices
+        pixels = maps.reshape((-1,) + maps.shape[lead + 1:])
+        return pixels.take(flat, axis=0)                                       # one gather
 
     def weights(self) -> np.ndarray:
         """(4, N) float64 weights of the corners: (1−fv)(1−fu), (1−fv)·fu, fv·(1−fu), fv·fu."""

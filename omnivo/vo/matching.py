@@ -135,11 +135,13 @@ class CubemapMatcher:
         self._grid_px = self._cell * cfg.grid_cells
         self._valid_core = self._face_ok[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
         self._score_slice = self._score_window()
-        flow_size = max(1, int(round(size * cfg.flow_scale)))
-        levels = _flow_halvings(flow_size, cfg.flow_max_size, getattr(flow, "coarser_levels", 0))
+        self._scaled_size = max(1, int(round(size * cfg.flow_scale)))
+        levels = _flow_halvings(self._scaled_size, cfg.flow_max_size, getattr(flow, "coarser_levels", 0))
         if levels:
             self.flow = flow.coarser(levels)
-        self._flow_size = max(1, int(round(size * cfg.flow_scale / 2 ** levels)))
+        self._flow_size = self._scaled_size
+        for _ in range(levels):
+            self._flow_size = max(1, (self._flow_size + 1) // 2)
 
     @property
     def face_size(self) -> int:
@@ -175,10 +177,21 @@ class CubemapMatcher:
         return FaceView(faces, face, xy, rays, self._flow_resolution(faces))
 
     def _flow_resolution(self, faces: np.ndarray) -> np.ndarray:
+        """The faces at the dense flow's size: averaged down to ``flow_scale`` (``INTER_AREA``), then
+        halved (``flow_max_size``) by bilinear interpolation, which averages 2 × 2 pixels like a pyramid
+        level (``INTER_AREA`` straight to the final size has no fast path for a ratio that is not an
+        integer: 1.3 against 0.1 ms per 466-pixel face)."""
         if self._flow_size == self.face_size:
             return faces
-        size = (self._flow_size, self._flow_size)
-        return np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in faces])
+        out = np.empty((NUM_FACES, self._flow_size, self._flow_size), faces.dtype)
+        for i, f in enumerate(faces):
+            if self._scaled_size != self.face_size:
+                f = cv2.resize(f, (self._scaled_size, self._scaled_size), interpolation=cv2.INTER_AREA)
+            while f.shape[0] != self._flow_size:
+                half = max(1, (f.shape[0] + 1) // 2)
+                f = cv2.resize(f, (half, half), interpolation=cv2.INTER_LINEAR)
+            out[i] = f
+        return out
 
     def _sample_flow(self, flow: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Flow in face pixels at face coordinates, from a dense flow at the flow resolution."""
