@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import cv2
 import numpy as np
@@ -191,7 +192,8 @@ class CubemapProjector:
         K (3, 3): face intrinsics; R_cam_face (6, 3, 3): face rotations.
         face_rays (6, N, N, 3): unit ray of every face pixel in the ERP camera frame (float64).
         face_valid (6, N, N) bool: face pixels whose ray is inside the ERP field of view.
-        erp_face (H, W) int: the face each ERP pixel is read from by ``faces_to_erp``.
+        erp_face (H, W) int: the face each ERP pixel is read from by ``faces_to_erp`` (built on
+        first use, with the rest of what ``faces_to_erp`` needs).
     """
 
     def __init__(self, cfg: CubemapConfig, erp_height: int, erp_width: int, fov_deg=None,
@@ -200,18 +202,27 @@ class CubemapProjector:
         self.erp_height, self.erp_width, self.fov_deg = int(erp_height), int(erp_width), fov_deg
         self.K = face_intrinsics(cfg)
         self.R_cam_face = face_rotations()
-        n = cfg.face_size
         self.face_rays = face_pixel_to_ray(*_face_grid(cfg), cfg)
         u, v = ray_to_pixel(self.face_rays, self.erp_width, self.erp_height, fov_deg)
         self._erp_sampler = ErpSampler(self.erp_height, self.erp_width, u, v, fov_deg, fixed_point)
         self.face_valid = self._erp_sampler.valid
+        self._fixed_point = fixed_point
 
-        face, x, y, _ = ray_to_face_pixel(ray_grid(self.erp_height, self.erp_width, fov_deg), cfg)
-        self.erp_face = face
-        # faces_to_erp samples an atlas of the six faces stacked vertically, (6·(N+2), N+2),
-        # each padded by a one-pixel ring interpolated from the neighbouring faces.
-        self._atlas_maps = RemapMaps(x + 1, y + 1 + face * (n + 2), fixed_point)
-        self._ring_dst, self._ring_src, self._ring_w = _atlas_ring(cfg)
+    @cached_property
+    def _atlas(self) -> tuple[np.ndarray, RemapMaps, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+        """What ``faces_to_erp`` needs, built on first use (the tracker never does; a third of the
+        set-up time): (erp_face, the maps into the face atlas, its ring fill ``_atlas_ring``).
+
+        faces_to_erp samples an atlas of the six faces stacked vertically, (6·(N+2), N+2), each
+        padded by a one-pixel ring interpolated from the neighbouring faces."""
+        n = self.cfg.face_size
+        face, x, y, _ = ray_to_face_pixel(ray_grid(self.erp_height, self.erp_width, self.fov_deg), self.cfg)
+        return face, RemapMaps(x + 1, y + 1 + face * (n + 2), self._fixed_point), _atlas_ring(self.cfg)
+
+    @property
+    def erp_face(self) -> np.ndarray:
+        """(H, W) int: the face each ERP pixel is read from by ``faces_to_erp``."""
+        return self._atlas[0]
 
     def erp_to_faces(self, img: np.ndarray, interpolation: int = cv2.INTER_LINEAR) -> np.ndarray:
         """ERP image (H, W[, C]) → faces (6, N, N[, C]) of the same dtype (0 outside a partial fov).
@@ -234,11 +245,12 @@ class CubemapProjector:
         chan = faces.shape[3:]
         atlas = np.empty((NUM_FACES, n + 2, n + 2) + chan, faces.dtype)
         atlas[:, 1:-1, 1:-1] = faces
-        taps = faces.reshape((-1,) + chan)[self._ring_src].astype(np.float32)      # (R, 4[, C])
-        w = self._ring_w.reshape(self._ring_w.shape + (1,) * len(chan))
-        atlas.reshape((-1,) + chan)[self._ring_dst] = _cast_like(np.sum(taps * w, axis=1), faces.dtype)
+        _, maps, (ring_dst, ring_src, ring_w) = self._atlas
+        taps = faces.reshape((-1,) + chan)[ring_src].astype(np.float32)      # (R, 4[, C])
+        w = ring_w.reshape(ring_w.shape + (1,) * len(chan))
+        atlas.reshape((-1,) + chan)[ring_dst] = _cast_like(np.sum(taps * w, axis=1), faces.dtype)
         atlas = atlas.reshape((NUM_FACES * (n + 2), n + 2) + chan)
-        return self._atlas_maps(atlas, interpolation, cv2.BORDER_REPLICATE)
+        return maps(atlas, interpolation, cv2.BORDER_REPLICATE)
 
     def face_pixels_to_erp(self, face_idx, x, y):
         """Face pixel index coordinates (face (*) or int, x, y (*)) → ERP index coordinates (u, v) (*)."""
