@@ -83,38 +83,52 @@ class PhotometricResult:
     reason: str = ""
 
 
-def image_stack(rgb: np.ndarray, blur_sigma_px: float, wrap: bool) -> np.ndarray:
-    """ERP image (H, W, 3) uint8 (or (H, W) grey) → (H, W, 3) float32 (I, ∂I/∂u, ∂I/∂v), grey in
-    [0, 255] smoothed in float; central differences, wrapping around in u for a full sphere."""
+def _grey_and_gradients(rgb: np.ndarray, blur_sigma_px: float, wrap: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(I, ∂I/∂u, ∂I/∂v), each (H, W) float32 contiguous, of :func:`image_stack`."""
     img = np.asarray(rgb)
     grey = cv2.cvtColor(img, cv2.COLOR_RGB2GRAY) if img.ndim == 3 else img
     grey = grey.astype(np.float32)
     if blur_sigma_px > 0:
         grey = cv2.GaussianBlur(grey, (0, 0), blur_sigma_px, borderType=cv2.BORDER_REPLICATE)
-    out = np.empty(grey.shape + (3,), np.float32)
-    out[..., 0] = grey
     if wrap:
-        out[:, 1:-1, 1] = 0.5 * (grey[:, 2:] - grey[:, :-2])
-        out[:, 0, 1] = 0.5 * (grey[:, 1] - grey[:, -1])
-        out[:, -1, 1] = 0.5 * (grey[:, 0] - grey[:, -2])
+        gu = np.empty_like(grey)
+        np.subtract(grey[:, 2:], grey[:, :-2], out=gu[:, 1:-1])
+        gu[:, 1:-1] *= 0.5
+        gu[:, 0] = 0.5 * (grey[:, 1] - grey[:, -1])
+        gu[:, -1] = 0.5 * (grey[:, 0] - grey[:, -2])
     else:
-        out[..., 1] = np.gradient(grey, axis=1)
-    out[..., 2] = np.gradient(grey, axis=0)
-    return out
+        gu = np.gradient(grey, axis=1)
+    return grey, gu, np.gradient(grey, axis=0)
 
 
-def _selection_score(stack, depth, disparity, disparity_sigma, cfg: PhotometricConfig) -> np.ndarray:
+def image_stack(rgb: np.ndarray, blur_sigma_px: float, wrap: bool) -> np.ndarray:
+    """ERP image (H, W, 3) uint8 (or (H, W) grey) → (H, W, 3) float32 (I, ∂I/∂u, ∂I/∂v), grey in
+    [0, 255] smoothed in float; central differences, wrapping around in u for a full sphere."""
+    return cv2.merge(_grey_and_gradients(rgb, blur_sigma_px, wrap))
+
+
+def _selection_score(gu, gv, depth, disparity, uncertainty, min_sigma_px: float, lat_ok,
+                     cfg: PhotometricConfig) -> np.ndarray:
     """(H, W) float32 gradient magnitude where a pixel is usable (valid depth, off depth edges,
-    gradient above the minimum), 0 elsewhere."""
-    d = np.where(depth > 0, depth, 0.0).astype(np.float32)
+    gradient above the minimum, inside ``lat_ok``), 0 elsewhere; the disparity σ is ``uncertainty``
+    floored at ``min_sigma_px``.  In place, on few full-size temporaries."""
+    d = cv2.threshold(depth.astype(np.float32, copy=False), 0.0, 0.0, cv2.THRESH_TOZERO)[1]  # 0 where ≤ 0 or NaN
     kernel = np.ones((cfg.edge_window_px, cfg.edge_window_px), np.uint8)
     lo, hi = cv2.erode(d, kernel), cv2.dilate(d, kernel)
+    allowed = np.maximum(uncertainty, min_sigma_px)
     with np.errstate(divide="ignore", invalid="ignore"):
-        rel_sigma = disparity_sigma / disparity                # σ_r / r ≈ σ_d / d (inf or nan where d = 0)
-        allowed = cfg.max_depth_spread + cfg.depth_noise_sigmas * rel_sigma
-        ok = (lo > 0) & ((hi - lo) <= allowed * lo)
-    grad = cv2.magnitude(stack[..., 1].copy(), stack[..., 2].copy())
-    return np.where(ok & (grad >= cfg.min_gradient), grad, 0.0)
+        allowed /= disparity                                   # σ_r / r ≈ σ_d / d (inf or nan where d = 0)
+        allowed *= cfg.depth_noise_sigmas
+        allowed += cfg.max_depth_spread
+        allowed *= lo
+        hi -= lo
+        ok = hi <= allowed
+    ok &= lo > 0
+    ok &= lat_ok
+    grad = cv2.magnitude(gu, gv)
+    ok &= grad >= cfg.min_gradient
+    grad *= ok
+    return grad
 
 
 def _best_per_cell(score: np.ndarray, cell: int) -> tuple[np.ndarray, np.ndarray]:
@@ -173,19 +187,21 @@ def prepare_frame(rgb: np.ndarray, stereo, rig, cfg: PhotometricConfig, min_disp
     :class:`PixelTables` (built here when None; the rig's mask is the caller's to put in).
     """
     baseline, fov_deg = rig.baseline, rig.fov_deg
-    stack = image_stack(rgb, cfg.blur_sigma_px, is_full_sphere(fov_deg))
+    grey, gu, gv = _grey_and_gradients(rgb, cfg.blur_sigma_px, is_full_sphere(fov_deg))
+    stack = cv2.merge((grey, gu, gv))
     h, w = stack.shape[:2]
     if tables is None or tables.shape != (h, w):
         tables = PixelTables(h, w, fov_deg, cfg.max_abs_lat_deg)
-    sig_d = np.maximum(stereo.uncertainty, min_disparity_sigma_px)
-    score = _selection_score(stack, stereo.depth, stereo.disparity, sig_d, cfg) * tables.lat_ok
+    score = _selection_score(gu, gv, stereo.depth, stereo.disparity, stereo.uncertainty, min_disparity_sigma_px,
+                             tables.lat_ok, cfg)
     rows, cols = _best_per_cell(score, cfg.cell_px)
     if cfg.max_points and len(rows) > cfg.max_points:
         best = np.argpartition(-score[rows, cols], cfg.max_points - 1)[:cfg.max_points]
         rows, cols = rows[best], cols[best]
     rays = tables.rays[rows, cols]
     r = stereo.depth[rows, cols].astype(np.float64)
-    s_r = depth_sigma(rays, r, sig_d[rows, cols].astype(np.float64), baseline, h, fov_deg)
+    sig_d = np.maximum(stereo.uncertainty[rows, cols], min_disparity_sigma_px).astype(np.float64)
+    s_r = depth_sigma(rays, r, sig_d, baseline, h, fov_deg)
     keep = np.isfinite(s_r)
     rays, r, s_r = rays[keep], r[keep], s_r[keep]
     return PhotometricFrame(stack, rays * r[:, None], rays, stack[rows[keep], cols[keep], 0].astype(np.float64), s_r,
