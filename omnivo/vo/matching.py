@@ -228,14 +228,21 @@ class CubemapMatcher:
         if self.cfg.refine_window <= 0:
             return xy1, np.ones(len(xy1), bool)
         win = (self.cfg.refine_window, self.cfg.refine_window)
-        out, ok = xy1.copy(), np.zeros(len(xy1), bool)
-        for f in np.unique(face):
-            s = face == f
-            p1, status, _ = cv2.calcOpticalFlowPyrLK(
-                faces_0[f], faces_1[f], xy0[s].astype(np.float32).reshape(-1, 1, 2),
-                xy1[s].astype(np.float32).reshape(-1, 1, 2), winSize=win, maxLevel=self.cfg.refine_levels,
+        order = np.argsort(face, kind="stable")       # the points face by face, in their order
+        bounds = np.searchsorted(face[order], np.arange(NUM_FACES + 1))
+        p0 = xy0[order].astype(np.float32).reshape(-1, 1, 2)
+        p1 = xy1[order].astype(np.float32).reshape(-1, 1, 2)
+        ok_sorted = np.zeros(len(xy1), bool)
+        for f in range(NUM_FACES):
+            a, b = bounds[f], bounds[f + 1]
+            if a == b:
+                continue
+            p1[a:b], status, _ = cv2.calcOpticalFlowPyrLK(
+                faces_0[f], faces_1[f], p0[a:b], p1[a:b], winSize=win, maxLevel=self.cfg.refine_levels,
                 criteria=LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-            out[s], ok[s] = p1.reshape(-1, 2), status.ravel() == 1
+            ok_sorted[a:b] = status.ravel() == 1
+        out, ok = np.empty_like(xy1), np.empty(len(xy1), bool)
+        out[order], ok[order] = p1.reshape(-1, 2), ok_sorted
         return out, ok
 
     def _on_face(self, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -247,15 +254,21 @@ class CubemapMatcher:
         return inside
 
     def _track(self, ref: FaceView, tgt: FaceView, fwd, bwd, face, xy):
-        """Flow + refinement from face points (M,) of ``ref``; returns (end points, on_face, fb_ok)."""
+        """Flow + refinement from face points (M,) of ``ref``; returns (end points, on_face, fb_ok).
+
+        The backward check runs only from the end points that can still match (refined and on the
+        face): the others are tried again or dropped whatever it says (fb_ok False for them)."""
         xy1 = xy + self._sample_flow(fwd, face, xy)
         xy1, ok1 = self._refine(ref.faces, tgt.faces, face, xy, xy1)
         on_face = self._on_face(face, xy1)
-        back = xy1 + self._sample_flow(bwd, face, xy1)
+        live = np.nonzero(ok1 & on_face)[0]
+        f, start = face[live], xy1[live]
+        back = start + self._sample_flow(bwd, f, start)
         ok2 = np.ones(len(back), bool)
         if self.cfg.refine_backward:
-            back, ok2 = self._refine(tgt.faces, ref.faces, face, xy1, back)
-        fb_ok = ok1 & ok2 & (np.linalg.norm(back - xy, axis=-1) < self.cfg.fb_threshold_px)
+            back, ok2 = self._refine(tgt.faces, ref.faces, f, start, back)
+        fb_ok = np.zeros(len(xy), bool)
+        fb_ok[live] = ok2 & (np.linalg.norm(back - xy[live], axis=-1) < self.cfg.fb_threshold_px)
         return xy1, on_face, fb_ok
 
     def _neighbour(self, rays: np.ndarray):
