@@ -177,16 +177,19 @@ class CubemapMatcher:
         return FaceView(faces, face, xy, rays, self._flow_resolution(faces))
 
     def _flow_resolution(self, faces: np.ndarray) -> np.ndarray:
-        """The faces at the dense flow's size: averaged down to ``flow_scale`` (``INTER_AREA``), then
-        halved (``flow_max_size``) by bilinear interpolation, which averages 2 × 2 pixels like a pyramid
-        level (``INTER_AREA`` straight to the final size has no fast path for a ratio that is not an
-        integer: 1.3 against 0.1 ms per 466-pixel face)."""
+        """The faces at the dense flow's size: scaled to ``flow_scale``, then halved (``flow_max_size``).
+
+        A reduction by at most two (the default 0.5, each halving) is a bilinear interpolation, which
+        averages 2 × 2 pixels like a pyramid level; a larger one averages the pixels (``INTER_AREA``).
+        ``INTER_AREA`` has no fast path for a ratio that is not an integer (233 → 116: 0.14 against
+        0.01 ms a face, 466 → 116: 1.3 ms)."""
         if self._flow_size == self.face_size:
             return faces
         out = np.empty((NUM_FACES, self._flow_size, self._flow_size), faces.dtype)
+        first = cv2.INTER_LINEAR if 2 * self._scaled_size + 1 >= self.face_size else cv2.INTER_AREA  # ≤ 2, rounded
         for i, f in enumerate(faces):
             if self._scaled_size != self.face_size:
-                f = cv2.resize(f, (self._scaled_size, self._scaled_size), interpolation=cv2.INTER_AREA)
+                f = cv2.resize(f, (self._scaled_size, self._scaled_size), interpolation=first)
             while f.shape[0] != self._flow_size:
                 half = max(1, (f.shape[0] + 1) // 2)
                 f = cv2.resize(f, (half, half), interpolation=cv2.INTER_LINEAR)
