@@ -33,6 +33,10 @@ _JPEG_SOF = frozenset({0xC0, 0xC1, 0xC2, 0xC3, 0xC5, 0xC6, 0xC7, 0xC9, 0xCA, 0xC
 # Markers without a length field: TEM, RST0-7, SOI.
 _JPEG_NO_LENGTH = frozenset({0x01, 0xD0, 0xD1, 0xD2, 0xD3, 0xD4, 0xD5, 0xD6, 0xD7, 0xD8})
 _OPAQUE = 255
+_PNG_DEPTH_AT, _PNG_COLOUR_AT = 24, 25
+"""Byte offsets of the bit depth and colour type in a PNG (signature, IHDR length and type, size)."""
+_PNG_RGB8 = (8, 2)
+"""Bit depth and colour type of an 8-bit RGB PNG without alpha (what omnivo writes)."""
 
 
 def image_size(path: str | Path) -> tuple[int, int]:
@@ -103,18 +107,28 @@ def _check_complete(data: bytes, path: Path) -> None:
         raise SequenceError(f"{path}: truncated image file (no end marker)")
 
 
-def _decode(path: Path, what: str) -> np.ndarray:
-    """The decoded PNG/JPEG file (any depth and channels); SequenceError naming the file and ``what``
-    it is for a missing, truncated or corrupt file."""
+def _read_complete(path: Path, what: str) -> bytes:
+    """The bytes of a complete PNG/JPEG file; SequenceError naming the file and ``what`` it is for a
+    missing or truncated one."""
     try:
         data = path.read_bytes()
     except OSError as e:
         raise SequenceError(f"{path}: cannot read {what} ({e.strerror or e})") from e
     _check_complete(data, path)
-    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    return data
+
+
+def _imdecode(data: bytes, path: Path, what: str, flags: int = cv2.IMREAD_UNCHANGED) -> np.ndarray:
+    img = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), flags)
     if img is None:
         raise SequenceError(f"{path}: corrupt {what} (decoder failed)")
     return img
+
+
+def _decode(path: Path, what: str) -> np.ndarray:
+    """The decoded PNG/JPEG file (any depth and channels); SequenceError naming the file and ``what``
+    it is for a missing, truncated or corrupt file."""
+    return _imdecode(_read_complete(path, what), path, what)
 
 
 def read_rgb(path: str | Path) -> np.ndarray:
@@ -124,7 +138,10 @@ def read_rgb(path: str | Path) -> np.ndarray:
     Raises SequenceError naming the file for a missing, truncated, corrupt or 16-bit image.
     """
     path = Path(path)
-    img = _decode(path, "image")
+    data = _read_complete(path, "image")
+    if data.startswith(_PNG_SIGNATURE) and (data[_PNG_DEPTH_AT], data[_PNG_COLOUR_AT]) == _PNG_RGB8:
+        return _imdecode(data, path, "image", cv2.IMREAD_COLOR_RGB)  # straight to RGB: no channel swap after
+    img = _imdecode(data, path, "image")
     if img.dtype != np.uint8:
         raise SequenceError(f"{path}: {img.dtype.itemsize * 8}-bit image; omnivo reads 8-bit images only")
     return _to_rgb(img, path)
