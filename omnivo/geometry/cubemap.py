@@ -179,6 +179,18 @@ def _face_grid(cfg: CubemapConfig):
     return np.arange(NUM_FACES)[:, None, None], idx[None, None, :], idx[None, :, None]
 
 
+def _face_rays(cfg: CubemapConfig) -> np.ndarray:
+    """(6, N, N, 3) unit rays of every face pixel (``face_pixel_to_ray`` of all of them): the face-frame
+    rays once, then one (N², 3) × (3, 3) product per face (its rotation permutes and flips their axes,
+    so the numbers are exactly the same; half the time of the broadcast product)."""
+    _, x, y = _face_grid(cfg)
+    in_face = face_pixel_to_ray(0, x, y, cfg)[0]   # (N, N, 3): the front face's frame is the camera frame
+    rays = np.empty((NUM_FACES,) + in_face.shape)
+    for f in range(NUM_FACES):
+        np.matmul(in_face, _R_CAM_FACE[f].T, out=rays[f])
+    return rays
+
+
 class CubemapProjector:
     """ERP image ↔ six cubemap faces with lookup maps computed once per configuration.
 
@@ -202,7 +214,7 @@ class CubemapProjector:
         self.erp_height, self.erp_width, self.fov_deg = int(erp_height), int(erp_width), fov_deg
         self.K = face_intrinsics(cfg)
         self.R_cam_face = face_rotations()
-        self.face_rays = face_pixel_to_ray(*_face_grid(cfg), cfg)
+        self.face_rays = _face_rays(cfg)
         u, v = ray_to_pixel(self.face_rays, self.erp_width, self.erp_height, fov_deg)
         self._erp_sampler = ErpSampler(self.erp_height, self.erp_width, u, v, fov_deg, fixed_point)
         self.face_valid = self._erp_sampler.valid

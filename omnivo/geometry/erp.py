@@ -109,9 +109,16 @@ def lonlat_grid(height: int, width: int, fov_deg=None, dtype=np.float64):
 
 
 def ray_grid(height: int, width: int, fov_deg=None, dtype=np.float64) -> np.ndarray:
-    """Unit rays of every pixel of an H×W ERP image: (H, W, 3) numpy array."""
-    lon, lat = lonlat_grid(height, width, fov_deg, np.float64)
-    return lonlat_to_ray(lon, lat).astype(dtype)
+    """Unit rays of every pixel of an H×W ERP image: (H, W, 3) numpy array (``lonlat_to_ray`` of
+    ``lonlat_grid``, its sines and cosines taken once per row and per column)."""
+    lon, lat = pixel_to_lonlat(np.arange(width, dtype=np.float64), np.arange(height, dtype=np.float64),
+                               width, height, fov_deg)
+    cos_lat = np.cos(lat)[:, None]
+    rays = np.empty((height, width, 3))
+    rays[..., 0] = cos_lat * np.sin(lon)
+    rays[..., 1] = np.sin(lat)[:, None]
+    rays[..., 2] = cos_lat * np.cos(lon)
+    return rays.astype(dtype, copy=False)
 
 
 def polar_angle(lat):
