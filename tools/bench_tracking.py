@@ -9,8 +9,9 @@ tracker.  Per size it renders (or reuses, in ``--work``, the same folders as ``b
 sequence, computes every frame's stereo once with the default backend (cached there as
 ``stereo_cache.pkl``, shared by all variants), reads the images, and then, in a fresh process per
 variant and repeat, tracks all frames in one thread with OpenCV single-threaded (as in the pipeline)
-and measures the process CPU time: ``setup_cpu_ms`` (building the tracker: cubemap maps, pixel tables)
-and ``track_cpu_ms_per_frame`` (the ``track`` calls).  The tracker's stage timers read the process CPU
+and measures the process CPU time: ``setup_cpu_ms`` (constructing the tracker; its cubemap maps and
+pixel tables are built at the first frame, so they count in the tracking time) and
+``track_cpu_ms_per_frame`` (the ``track`` calls).  The tracker's stage timers read the process CPU
 clock during these runs (one thread), so ``stage_cpu_ms`` splits that time by stage.  The rows keep
 the repeat with the least CPU time (the least disturbed by other jobs on a shared machine) and give
 RTE / RRE / ATE of the optimised poses (identical between repeats: the tracker is deterministic).
