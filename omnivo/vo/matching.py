@@ -297,10 +297,13 @@ class CubemapMatcher:
             return Matches(empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)),
                            np.zeros((0, 3)), 0, 0, 0)
         faces = np.unique(ref.kp_face)
-        fwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
-        bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
-        fwd[faces] = self.flow(ref.flow_faces[faces], tgt.flow_faces[faces])
-        bwd[faces] = self.flow(tgt.flow_faces[faces], ref.flow_faces[faces])
+        if len(faces) == NUM_FACES:  # the usual case: no copies
+            fwd, bwd = self.flow(ref.flow_faces, tgt.flow_faces), self.flow(tgt.flow_faces, ref.flow_faces)
+        else:
+            fwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
+            bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
+            fwd[faces] = self.flow(ref.flow_faces[faces], tgt.flow_faces[faces])
+            bwd[faces] = self.flow(tgt.flow_faces[faces], ref.flow_faces[faces])
         face, xy0 = ref.kp_face.copy(), ref.kp_xy.copy()
         xy1, on_face, fb_ok = self._track(ref, tgt, fwd, bwd, face, xy0)
         retry = np.nonzero(~(on_face & fb_ok))[0]

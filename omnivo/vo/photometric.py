@@ -98,7 +98,11 @@ def _grey_and_gradients(rgb: np.ndarray, blur_sigma_px: float, wrap: bool) -> tu
         gu[:, -1] = 0.5 * (grey[:, 0] - grey[:, -2])
     else:
         gu = np.gradient(grey, axis=1)
-    return grey, gu, np.gradient(grey, axis=0)
+    gv = np.empty_like(grey)        # np.gradient along the rows: central inside, one-sided at the edges
+    np.subtract(grey[2:], grey[:-2], out=gv[1:-1])
+    gv[1:-1] /= 2.0
+    gv[0], gv[-1] = grey[1] - grey[0], grey[-1] - grey[-2]
+    return grey, gu, gv
 
 
 def image_stack(rgb: np.ndarray, blur_sigma_px: float, wrap: bool) -> np.ndarray:
