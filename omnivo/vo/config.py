@@ -61,7 +61,7 @@ class MatchingConfig:
     """Flow faces (``flow_scale`` × the face) larger than this many pixels are halved until they fit,
     at most as many times as the flow backend can keep its resolution (DIS: its finest scale is
     lowered as much, so it estimates on the same pyramid level but builds none finer); 0 = never.
-    1024×512: six 233-pixel faces 4.3 ms, halved 2.8 ms; 512×256 (116-pixel flow faces) is unchanged."""
+    1024×512: six 233-pixel faces 4.3 ms, halved 2.8 ms; 512×256 (116-pixel flow faces) is not halved."""
     refine_window: int = 15
     """Lucas-Kanade window (px) refining each match at its keypoint; 0 = use the dense flow as is."""
     refine_levels: int = 0
