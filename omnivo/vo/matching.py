@@ -34,12 +34,23 @@ LK_CRITERIA = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 20, 0.01)
 """Lucas-Kanade refinement: at most 20 iterations or a step below 0.01 px."""
 GREY_SCALE = 1.0 / 255.0
 """uint8 grey → [0, 1] before the corner score, so ``min_corner_score`` is image-independent."""
+SOBEL_APERTURE = 3
+"""``cv2.cornerMinEigenVal``'s default Sobel aperture (its derivatives reach this many pixels across)."""
 
 
 def auto_face_size(erp_width: int, face_fov_deg: float) -> int:
     """Face side whose centre pixel spans the ERP's angular pixel size (2π / W)."""
     focal = erp_width / (2.0 * math.pi)
     return int(round(2.0 * focal * math.tan(math.radians(face_fov_deg) / 2.0)))
+
+
+def _flow_halvings(size: int, max_size: int, max_halvings: int) -> int:
+    """How many times a flow face of ``size`` pixels is halved to fit ``max_size`` (0 = no limit),
+    at most ``max_halvings``."""
+    k = 0
+    while max_size and k < max_halvings and size / 2 ** k > max_size:
+        k += 1
+    return k
 
 
 @dataclass
@@ -123,7 +134,14 @@ class CubemapMatcher:
         self._cell = core_px // cfg.grid_cells
         self._grid_px = self._cell * cfg.grid_cells
         self._valid_core = self._face_ok[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
-        self._flow_size = max(1, int(round(size * cfg.flow_scale)))
+        self._score_slice = self._score_window()
+        self._scaled_size = max(1, int(round(size * cfg.flow_scale)))
+        levels = _flow_halvings(self._scaled_size, cfg.flow_max_size, getattr(flow, "coarser_levels", 0))
+        if levels:
+            self.flow = flow.coarser(levels)
+        self._flow_size = self._scaled_size
+        for _ in range(levels):
+            self._flow_size = max(1, (self._flow_size + 1) // 2)
 
     @property
     def face_size(self) -> int:
@@ -135,6 +153,14 @@ class CubemapMatcher:
         lo = int(math.ceil(self.cube.center - half))
         hi = int(math.floor(self.cube.center + half)) + 1
         return slice(max(lo, 0), min(hi, self.cube.face_size))
+
+    def _score_window(self) -> slice:
+        """Face pixel range of the corner scores: the keypoint grid and the pixels the structure tensor
+        reads around it (its block and the Sobel aperture), so that the scores of the grid are those of
+        the whole face."""
+        reach = self.cfg.corner_block_size // 2 + SOBEL_APERTURE // 2 + 1
+        lo = self._core.start
+        return slice(max(lo - reach, 0), min(lo + self._grid_px + reach, self.face_size))
 
     def grey_faces(self, rgb: np.ndarray) -> np.ndarray:
         """ERP RGB (H, W, 3) uint8 → grey faces (6, N, N) uint8, smoothed by ``blur_sigma_px``."""
@@ -151,10 +177,24 @@ class CubemapMatcher:
         return FaceView(faces, face, xy, rays, self._flow_resolution(faces))
 
     def _flow_resolution(self, faces: np.ndarray) -> np.ndarray:
+        """The faces at the dense flow's size: scaled to ``flow_scale``, then halved (``flow_max_size``).
+
+        A reduction by at most two (the default 0.5, each halving) is a bilinear interpolation, which
+        averages 2 × 2 pixels like a pyramid level; a larger one averages the pixels (``INTER_AREA``).
+        ``INTER_AREA`` has no fast path for a ratio that is not an integer (233 → 116: 0.14 against
+        0.01 ms a face, 466 → 116: 1.3 ms)."""
         if self._flow_size == self.face_size:
             return faces
-        size = (self._flow_size, self._flow_size)
-        return np.stack([cv2.resize(f, size, interpolation=cv2.INTER_AREA) for f in faces])
+        out = np.empty((NUM_FACES, self._flow_size, self._flow_size), faces.dtype)
+        first = cv2.INTER_LINEAR if 2 * self._scaled_size + 1 >= self.face_size else cv2.INTER_AREA  # ≤ 2, rounded
+        for i, f in enumerate(faces):
+            if self._scaled_size != self.face_size:
+                f = cv2.resize(f, (self._scaled_size, self._scaled_size), interpolation=first)
+            while f.shape[0] != self._flow_size:
+                half = max(1, (f.shape[0] + 1) // 2)
+                f = cv2.resize(f, (half, half), interpolation=cv2.INTER_LINEAR)
+            out[i] = f
+        return out
 
     def _sample_flow(self, flow: np.ndarray, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
         """Flow in face pixels at face coordinates, from a dense flow at the flow resolution."""
@@ -171,9 +211,11 @@ class CubemapMatcher:
         faces: (6, N, N) uint8.  Returns (face (K,) int, xy (K, 2) float face pixel coordinates).
         """
         g, c, lo = self.cfg.grid_cells, self._cell, self._core.start
-        scores = np.stack([cv2.cornerMinEigenVal(f.astype(np.float32) * GREY_SCALE, self.cfg.corner_block_size)
-                           for f in faces])
-        core = scores[:, self._core, self._core][:, :self._grid_px, :self._grid_px]
+        win = self._score_slice
+        grey = faces[:, win, win].astype(np.float32) * np.float32(GREY_SCALE)
+        scores = np.stack([cv2.cornerMinEigenVal(f, self.cfg.corner_block_size) for f in grey])
+        k = lo - win.start
+        core = scores[:, k:k + self._grid_px, k:k + self._grid_px]
         core = np.where(self._valid_core, core, -np.inf)
         cells = core.reshape(NUM_FACES, g, c, g, c).transpose(0, 1, 3, 2, 4).reshape(NUM_FACES, g, g, c * c)
         best = cells.argmax(-1)
@@ -189,14 +231,21 @@ class CubemapMatcher:
         if self.cfg.refine_window <= 0:
             return xy1, np.ones(len(xy1), bool)
         win = (self.cfg.refine_window, self.cfg.refine_window)
-        out, ok = xy1.copy(), np.zeros(len(xy1), bool)
-        for f in np.unique(face):
-            s = face == f
-            p1, status, _ = cv2.calcOpticalFlowPyrLK(
-                faces_0[f], faces_1[f], xy0[s].astype(np.float32).reshape(-1, 1, 2),
-                xy1[s].astype(np.float32).reshape(-1, 1, 2), winSize=win, maxLevel=self.cfg.refine_levels,
+        order = np.argsort(face, kind="stable")       # the points face by face, in their order
+        bounds = np.searchsorted(face[order], np.arange(NUM_FACES + 1))
+        p0 = xy0[order].astype(np.float32).reshape(-1, 1, 2)
+        p1 = xy1[order].astype(np.float32).reshape(-1, 1, 2)
+        ok_sorted = np.zeros(len(xy1), bool)
+        for f in range(NUM_FACES):
+            a, b = bounds[f], bounds[f + 1]
+            if a == b:
+                continue
+            p1[a:b], status, _ = cv2.calcOpticalFlowPyrLK(
+                faces_0[f], faces_1[f], p0[a:b], p1[a:b], winSize=win, maxLevel=self.cfg.refine_levels,
                 criteria=LK_CRITERIA, flags=cv2.OPTFLOW_USE_INITIAL_FLOW)
-            out[s], ok[s] = p1.reshape(-1, 2), status.ravel() == 1
+            ok_sorted[a:b] = status.ravel() == 1
+        out, ok = np.empty_like(xy1), np.empty(len(xy1), bool)
+        out[order], ok[order] = p1.reshape(-1, 2), ok_sorted
         return out, ok
 
     def _on_face(self, face: np.ndarray, xy: np.ndarray) -> np.ndarray:
@@ -208,15 +257,21 @@ class CubemapMatcher:
         return inside
 
     def _track(self, ref: FaceView, tgt: FaceView, fwd, bwd, face, xy):
-        """Flow + refinement from face points (M,) of ``ref``; returns (end points, on_face, fb_ok)."""
+        """Flow + refinement from face points (M,) of ``ref``; returns (end points, on_face, fb_ok).
+
+        The backward check runs only from the end points that can still match (refined and on the
+        face): the others are tried again or dropped whatever it says (fb_ok False for them)."""
         xy1 = xy + self._sample_flow(fwd, face, xy)
         xy1, ok1 = self._refine(ref.faces, tgt.faces, face, xy, xy1)
         on_face = self._on_face(face, xy1)
-        back = xy1 + self._sample_flow(bwd, face, xy1)
+        live = np.nonzero(ok1 & on_face)[0]
+        f, start = face[live], xy1[live]
+        back = start + self._sample_flow(bwd, f, start)
         ok2 = np.ones(len(back), bool)
         if self.cfg.refine_backward:
-            back, ok2 = self._refine(tgt.faces, ref.faces, face, xy1, back)
-        fb_ok = ok1 & ok2 & (np.linalg.norm(back - xy, axis=-1) < self.cfg.fb_threshold_px)
+            back, ok2 = self._refine(tgt.faces, ref.faces, f, start, back)
+        fb_ok = np.zeros(len(xy), bool)
+        fb_ok[live] = ok2 & (np.linalg.norm(back - xy[live], axis=-1) < self.cfg.fb_threshold_px)
         return xy1, on_face, fb_ok
 
     def _neighbour(self, rays: np.ndarray):
@@ -242,10 +297,13 @@ class CubemapMatcher:
             return Matches(empty, empty, np.zeros((0, 2)), np.zeros((0, 2)), np.zeros((0, 3)),
                            np.zeros((0, 3)), 0, 0, 0)
         faces = np.unique(ref.kp_face)
-        fwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
-        bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
-        fwd[faces] = self.flow(ref.flow_faces[faces], tgt.flow_faces[faces])
-        bwd[faces] = self.flow(tgt.flow_faces[faces], ref.flow_faces[faces])
+        if len(faces) == NUM_FACES:  # the usual case: no copies
+            fwd, bwd = self.flow(ref.flow_faces, tgt.flow_faces), self.flow(tgt.flow_faces, ref.flow_faces)
+        else:
+            fwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
+            bwd = np.zeros((NUM_FACES, n, n, 2), np.float32)
+            fwd[faces] = self.flow(ref.flow_faces[faces], tgt.flow_faces[faces])
+            bwd[faces] = self.flow(tgt.flow_faces[faces], ref.flow_faces[faces])
         face, xy0 = ref.kp_face.copy(), ref.kp_xy.copy()
         xy1, on_face, fb_ok = self._track(ref, tgt, fwd, bwd, face, xy0)
         retry = np.nonzero(~(on_face & fb_ok))[0]
