@@ -3,13 +3,14 @@ uncertainty-filter ablation, map accuracy / completeness and frames per second, 
 
     .venv/bin/python tools/vo_figures.py SEQ [SEQ ...] [--work DIR] [--out results/vo_figures]
 
-Each sequence is run nine times through ``omnivo.vo.run.run_sequence`` (what ``omnivo run`` does):
+Each sequence is run ten times through ``omnivo.vo.run.run_sequence`` (what ``omnivo run`` does):
 
     sgbm+map      omnivo run SEQ --out W/sgbm_map                       (map accuracy, fps with the map)
     sgbm          omnivo run SEQ --out W/sgbm --no-map                  (RTE/RRE/ATE, fps without the map)
     sgbm-nofilter omnivo run SEQ --out W/nofilter --no-map --config F   (lifting.filter: false)
     sgbm-uniform[-nofilter|-strict]      (alignment.weighting: uniform; no filter; σ_r/r ≤ 0.1)
     gt            omnivo run SEQ --out W/gt --no-map --stereo gt        (ground-truth depth)
+    refine        omnivo run SEQ --out W/refine --no-map --stereo refine (the learned refinement of sgbm)
     sgbm-nophoto, gt-nophoto                  (photometric.enabled: false: the 3D–3D alignment alone)
 
 and the figures are written to ``<out>.json`` and ``<out>.md`` (with the commands and the load
@@ -36,6 +37,7 @@ RUNS = {
                             "overrides": {"alignment": {"weighting": "uniform"},
                                           "lifting": {"max_relative_depth_sigma": 0.1}}},
     "gt": {"stereo": "gt", "map": False, "overrides": {}},
+    "refine": {"stereo": "refine", "map": False, "overrides": {}},
     "sgbm-nophoto": {"stereo": None, "map": False, "overrides": {"photometric": {"enabled": False}}},
     "gt-nophoto": {"stereo": "gt", "map": False, "overrides": {"photometric": {"enabled": False}}},
 }

@@ -29,6 +29,15 @@ from .base import RigGeometry, StereoMatcher, StereoResult, config_where, regist
 from .sgbm import SgbmConfig, SgbmMatcher
 
 
+KEEP_SGBM_PX = 0.3
+"""Default of ``keep_sgbm_px``. At textured pixels — where the tracker's keypoints are — sgbm's
+sub-pixel match (Gauss-Newton on the full-resolution images) is already precise, and the network's
+correction, predicted at half resolution and upsampled bilinearly, is small and mostly noise there:
+with it everywhere the odometry on ``sequences/sample`` and outdoor_s13 was worse than with sgbm
+(RTE 0.95 / 2.96 mm against 0.71 / 2.05 mm), keeping sgbm's value where the correction is below
+0.3 px made it as good (``tools/refine_vo_sweep.py``, README)."""
+
+
 @dataclass(frozen=True)
 class RefineBackendConfig:
     """Settings of the ``refine`` backend."""
@@ -39,10 +48,14 @@ class RefineBackendConfig:
     """``auto`` (an accelerator if torch finds one, else CPU) or a torch device string."""
     min_depth: float = SgbmConfig.min_depth
     """Nearest depth (m) sgbm searches; the refined disparity is clipped to it too."""
+    keep_sgbm_px: float = KEEP_SGBM_PX
+    """Where the network moves a valid sgbm disparity by less than this (px), sgbm's disparity and σ
+    are kept (0 = the network's everywhere); see :data:`KEEP_SGBM_PX`."""
 
     def __post_init__(self):
         require("refine", bool(self.device), "device", "must be a device name or 'auto'")
         require("refine", self.min_depth > 0, "min_depth", "must be > 0")
+        require("refine", self.keep_sgbm_px >= 0, "keep_sgbm_px", "must be ≥ 0")
 
 
 @dataclass
@@ -65,6 +78,7 @@ class RefineMatcher(StereoMatcher):
         super().__init__(config)
         self._sgbm = SgbmMatcher(SgbmConfig(min_depth=self.config.min_depth))
         self._model = None
+        self._net = None  # the model's FrozenNet
 
     @classmethod
     def weights_missing(cls) -> str | None:
@@ -77,10 +91,11 @@ class RefineMatcher(StereoMatcher):
     def model(self):
         """The network (loaded from the checkpoint on first access)."""
         if self._model is None:
-            from omnivo.nets.refine.inference import load_refine_model
+            from omnivo.nets.refine.inference import FrozenNet, load_refine_model
 
             device = resolve_device(self.config.device, f"{config_where('refine')}.device")
             self._model = load_refine_model(self.config.checkpoint, device)
+            self._net = FrozenNet(self._model)
         return self._model
 
     def build_tables(self, rig: RigGeometry) -> RefineTables:
@@ -96,8 +111,12 @@ class RefineMatcher(StereoMatcher):
 
         base, features = self._sgbm.match_with_features(top, bottom, rig, tables.sgbm)
         disparity, sigma = predict(self.model, top, bottom, base.disparity, base.valid, base.uncertainty, features,
-                                   tables.theta, tables.full_sphere)
+                                   tables.theta, tables.full_sphere, self._net)
         full = tables.sgbm.scales[0]
         disparity = np.clip(disparity, 0.0, full.max_disp_rows)
+        if self.config.keep_sgbm_px > 0:
+            keep = base.valid & (np.abs(disparity - base.disparity) < self.config.keep_sgbm_px)
+            disparity = np.where(keep, base.disparity, disparity)
+            sigma = np.where(keep, base.uncertainty, sigma)
         valid = np.broadcast_to(full.rows_ok[:, None], disparity.shape)
         return StereoResult.from_disparity(disparity, sigma, valid, rig.baseline, rig.fov_deg)

@@ -61,27 +61,69 @@ def save_refine_model(path: str | Path, model: RefineNet, meta: Mapping[str, Any
     return save_weights(path, weights_payload(STAGE, config_dict(model.cfg), model.state_dict(), meta, half))
 
 
+FROZEN_SHAPES = 4
+"""Input shapes whose traced network :class:`FrozenNet` keeps (the oldest is dropped beyond)."""
+
+
+class FrozenNet:
+    """``model``'s forward for CPU inference: traced once per input shape, then frozen and optimised
+    (``torch.jit.freeze`` + ``torch.jit.optimize_for_inference``: convolutions fused with their ReLU
+    and additions, MKLDNN layouts). It halves the network's time on a CPU (36 978 parameters,
+    depthwise convolutions) and gives the eager outputs within ~1e-5. On other devices it runs the
+    model itself. Call as the model: ``net(x, size)``."""
+
+    def __init__(self, model: RefineNet):
+        self.model = model
+        self._traced: dict[tuple, torch.jit.ScriptModule] = {}
+
+    def __call__(self, x: torch.Tensor, size: tuple[int, int]) -> torch.Tensor:
+        if x.device.type != "cpu" or x.requires_grad:
+            return self.model(x, size)
+        key = (tuple(x.shape), x.dtype, tuple(size))
+        if key not in self._traced:
+            if len(self._traced) >= FROZEN_SHAPES:
+                self._traced.pop(next(iter(self._traced)))
+            self._traced[key] = _freeze(self.model, x, size)
+        return self._traced[key](x)
+
+
+class _AtSize(torch.nn.Module):
+    """The model's forward at a fixed output size (what tracing needs: tensors in, tensors out)."""
+
+    def __init__(self, model: RefineNet, size: tuple[int, int]):
+        super().__init__()
+        self.model, self.size = model, size
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.model(x, self.size)
+
+
+def _freeze(model: RefineNet, x: torch.Tensor, size: tuple[int, int]) -> torch.jit.ScriptModule:
+    with torch.no_grad():
+        traced = torch.jit.trace(_AtSize(model, size).eval(), torch.zeros_like(x))
+        return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
+
+
 def _tensor(a: np.ndarray, device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a)).to(device)
 
 
 @torch.inference_mode()
 def predict(model: RefineNet, top: np.ndarray, bottom: np.ndarray, disparity: np.ndarray, valid: np.ndarray,
-            sigma: np.ndarray, evidence: list[np.ndarray], theta: torch.Tensor,
-            full_sphere: bool) -> tuple[np.ndarray, np.ndarray]:
+            sigma: np.ndarray, evidence: list[np.ndarray], theta: torch.Tensor, full_sphere: bool,
+            net: FrozenNet | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Refined disparity (px) and σ (px) of one pair → two (H, W) float32 maps.
 
     top, bottom: (H, W, 3) uint8; disparity, valid, sigma: (H, W) sgbm maps (σ +inf where invalid);
     evidence: the sgbm evidence maps, (H, W) each; theta: (1, 1, H, 1) row polar angles on the
-    model's device.
+    model's device; net: the model's :class:`FrozenNet` (None: the eager model).
     """
     device = theta.device
-    img = lambda a: _tensor(a, device).permute(2, 0, 1)[None].float() / 255.0  # noqa: E731
+    img = lambda a: _tensor(a, device).permute(2, 0, 1)[None].float().div_(255.0)  # noqa: E731
     m = lambda a: _tensor(a, device)[None, None]  # noqa: E731
     sig = np.where(np.isfinite(sigma), sigma, INVALID_SIGMA_PX).astype(np.float32)
     ev = _tensor(np.stack(evidence[:model.cfg.evidence_channels]) if model.cfg.evidence_channels
                  else np.zeros((0,) + disparity.shape, np.float32), device)[None].float()
     d, log_sigma = model.refine(img(bottom), img(top), m(disparity.astype(np.float32)), m(valid.astype(bool)),
-                                m(sig), ev, theta, full_sphere)
-    return (d[0, 0].float().cpu().numpy().astype(np.float32),
-            torch.exp(log_sigma[0, 0].float()).cpu().numpy().astype(np.float32))
+                                m(sig), ev, theta, full_sphere, net=net)
+    return d[0, 0].float().cpu().numpy(), torch.exp(log_sigma[0, 0].float()).cpu().numpy()

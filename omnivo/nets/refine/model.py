@@ -8,6 +8,8 @@ Output: (B, 2, H, W): residual (px at the config's ``ref_height``) and log σ (s
 
 from __future__ import annotations
 
+from typing import Callable
+
 import torch
 import torch.nn.functional as F
 from torch import nn
@@ -83,11 +85,14 @@ class RefineNet(nn.Module):
         lo, hi = self.cfg.log_sigma_range
         return torch.cat([out[:, :1], out[:, 1:].clamp(lo, hi)], dim=1)
 
-    def refine(self, bottom, top, disparity, valid, sigma, evidence, theta,
-               full_sphere: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+    def refine(self, bottom, top, disparity, valid, sigma, evidence, theta, full_sphere: bool = False,
+               net: Callable[[torch.Tensor, tuple[int, int]], torch.Tensor] | None = None
+               ) -> tuple[torch.Tensor, torch.Tensor]:
         """Refined disparity and log σ (px), both (B, 1, H, W), of the sgbm result (arguments as
         :func:`omnivo.nets.refine.inputs.build_inputs`). A 360° input is wrapped by SEAM_PAD columns
-        on each side; the size is padded (replicated) to a multiple of SIZE_MULTIPLE."""
+        on each side; the size is padded (replicated) to a multiple of SIZE_MULTIPLE. ``net``: runs the
+        network instead of this module's forward (same signature; an inference-optimised copy,
+        :class:`omnivo.nets.refine.inference.FrozenNet`)."""
         x = build_inputs(self.cfg, bottom, top, disparity, valid, sigma, evidence, theta)
         h, w = disparity.shape[-2:]
         seam = SEAM_PAD // 2 if full_sphere else 0
@@ -96,5 +101,5 @@ class RefineNet(nn.Module):
         ph, pw = -x.shape[-2] % (SIZE_MULTIPLE // 2), -x.shape[-1] % (SIZE_MULTIPLE // 2)
         if ph or pw:
             x = F.pad(x, (0, pw, 0, ph), mode="replicate")
-        out = self(x, (2 * x.shape[-2], 2 * x.shape[-1]))[..., :h, 2 * seam:2 * seam + w]
+        out = (net or self)(x, (2 * x.shape[-2], 2 * x.shape[-1]))[..., :h, 2 * seam:2 * seam + w]
         return apply_outputs(self.cfg, out, disparity)
