@@ -9,7 +9,8 @@ hits both alike): MAE, BP-1, BP-2, D1 over all GT pixels, the low-texture ones
 AUSE of the uncertainty, and the calibration of σ: the mean and the median of |error| / σ (a Laplace
 scale σ, as ``refine`` predicts, gives 1 and ln 2 = 0.693; sgbm's σ is a Gaussian-like scale).
 Wall-clock ms per pair of each backend (``refine`` includes its sgbm pass), at the folder's size and on
-``--pairs-1024``, with the ratio refine / sgbm of the medians of one run; ``--run`` adds the error along
+``--pairs-1024``, with the ratio refine / sgbm of the medians of one run, and the same of the process's
+CPU time (all its threads; steadier than the wall clock on a shared machine); ``--run`` adds the error along
 training (the held-out evaluations in its metrics.jsonl). Prints a summary, writes the JSON.
 """
 
@@ -82,21 +83,24 @@ def bench_folder(path: str, max_pairs: int, matchers: dict) -> dict:
         m(pairs[0].top, pairs[0].bottom, pairs[0].calib)
     per = {b: [] for b in matchers}
     ms = {b: [] for b in matchers}
+    cpu_ms = {b: [] for b in matchers}
     for i, p in enumerate(tqdm(pairs, desc=f"bench-refine {Path(path).name}", unit="pair")):
         order = list(matchers) if i % 2 == 0 else list(matchers)[::-1]
         for b in order:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             r = matchers[b](p.top, p.bottom, p.calib)
             ms[b].append(1000.0 * (time.perf_counter() - t0))
+            cpu_ms[b].append(1000.0 * (time.process_time() - c0))
             per[b].append(pair_figures(r, p))
     h, w = pairs[0].bottom.shape[:2]
     out = {"folder": path, "size": f"{w}x{h}", "pairs": len(pairs), "backends": {}}
     for b in matchers:
         summary = {s: sm.aggregate([x[s] for x in per[b]]) for s in ("all", "low_texture", "near_edges")}
         out["backends"][b] = {"summary": summary, "median_ms": float(np.median(ms[b])),
-                              "mean_ms": float(np.mean(ms[b]))}
+                              "mean_ms": float(np.mean(ms[b])), "median_cpu_ms": float(np.median(cpu_ms[b]))}
     s, r = out["backends"]["sgbm"], out["backends"]["refine"]
     out["time_ratio_refine_over_sgbm"] = r["median_ms"] / s["median_ms"]
+    out["cpu_time_ratio_refine_over_sgbm"] = r["median_cpu_ms"] / s["median_cpu_ms"]
     out["improvement_percent"] = {
         f"{subset}_{k}": 100.0 * (1.0 - r["summary"][subset][k] / s["summary"][subset][k])
         for subset in ("all", "low_texture", "near_edges") for k in ("mae", "bp1", "bp2", "d1")
@@ -123,7 +127,8 @@ def _print(res: dict) -> None:
               f"D1 {100 * a['d1']:.2f}%  AUSE {a.get('ause', float('nan')):.3f}  |e|/σ mean "
               f"{a.get('err_over_sigma_mean', float('nan')):.2f}  low-texture MAE {lt.get('mae', float('nan')):.3f}  "
               f"near-edges MAE {ed.get('mae', float('nan')):.3f}  {v['median_ms']:.1f} ms")
-    print(f"{res['size']:>9s} time refine / sgbm {res['time_ratio_refine_over_sgbm']:.2f}; improvement % "
+    print(f"{res['size']:>9s} time refine / sgbm {res['time_ratio_refine_over_sgbm']:.2f} (CPU time "
+          f"{res['cpu_time_ratio_refine_over_sgbm']:.2f}); improvement % "
           + ", ".join(f"{k} {v:.1f}" for k, v in res["improvement_percent"].items()))
 
 

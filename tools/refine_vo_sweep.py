@@ -14,6 +14,7 @@ sequence once per variant through the frame backend ``cached`` below, which read
     refine_sigmaxS    refine's disparity, its σ times S (the names in VARIANTS)
     refine_keepN      sgbm's disparity and σ where refine moved it by less than N/10 px, refine's elsewhere
     refine_keepN_sigmaxS  both, the σ map (kept pixels too) times S
+    refine_keep3_disparity  sgbm's disparity (not its σ) where refine moved it by less than 0.3 px
 
 RTE / RRE / ATE as ``tools/vo_figures.py`` reports them. Prints a line per run, writes the JSON.
 """
@@ -45,6 +46,7 @@ VARIANTS = {
     "refine_keep3": {"source": "refine", "keep_sgbm_px": 0.3},
     "refine_keep5": {"source": "refine", "keep_sgbm_px": 0.5},
     "refine_keep10": {"source": "refine", "keep_sgbm_px": 1.0},
+    "refine_keep3_disparity": {"source": "refine", "keep_sgbm_px": 0.3, "keep_sigma": False},
     "refine_keep3_sigmax1.41": {"source": "refine", "keep_sgbm_px": 0.3, "sigma_scale": 1.41},
     "refine_keep3_sigmax2": {"source": "refine", "keep_sgbm_px": 0.3, "sigma_scale": 2.0},
 }
@@ -62,6 +64,8 @@ class CachedConfig:
     """σ multiplied by this."""
     keep_sgbm_px: float = 0.0
     """Where refine moved sgbm's disparity by less than this (px), keep sgbm's disparity and σ."""
+    keep_sigma: bool = True
+    """Keep sgbm's σ there too (False: only its disparity)."""
 
 
 @register("cached")
@@ -83,7 +87,8 @@ class CachedStereo(StereoMatcher):
         if c.keep_sgbm_px > 0:
             keep = z["sgbm_valid"] & (np.abs(z["refine_disparity"] - z["sgbm_disparity"]) < c.keep_sgbm_px)
             d = np.where(keep, z["sgbm_disparity"], d)
-            sigma = np.where(keep, z["sgbm_sigma"].astype(np.float32), sigma)
+            if c.keep_sigma:
+                sigma = np.where(keep, z["sgbm_sigma"].astype(np.float32), sigma)
         sigma = np.where(valid, sigma * np.float32(c.sigma_scale), np.inf).astype(np.float32)
         return StereoResult.from_disparity(np.where(valid, d, 0.0).astype(np.float32), sigma, valid,
                                            rig.baseline, rig.fov_deg)

@@ -47,6 +47,7 @@ class TestRegistryAndConfig:
     @pytest.mark.parametrize("values, match", [
         ({"min_depth": 0}, "refine config.min_depth: must be > 0"),
         ({"iterations": 3}, "refine config: unknown key 'iterations'"),
+        ({"keep_sgbm_px": -0.1}, "refine config.keep_sgbm_px: must be ≥ 0"),
     ])
     def test_config_errors(self, values, match):
         with pytest.raises(ConfigError, match=match):
@@ -92,3 +93,20 @@ class TestResult:
         # disparity on the bottom image: close to the bottom-referenced ground truth on most pixels
         ok = r.valid & (gt_disp > 0)
         assert np.median(np.abs(r.disparity[ok] - gt_disp[ok])) < 1.0
+
+
+class TestKeepSgbm:
+    def test_sgbm_kept_where_the_network_moves_it_little(self, random_checkpoint, room_pair):
+        top, bottom, _, _, calib = room_pair
+        net = stereo.load("refine", checkpoint=str(random_checkpoint), device="cpu", keep_sgbm_px=0.0)(top, bottom, calib)
+        s = stereo.load("sgbm")(top, bottom, calib)
+        moved = np.abs(net.disparity - s.disparity)
+        threshold = float(np.median(moved[s.valid]))  # about half the pixels are kept
+        kept = stereo.load("refine", checkpoint=str(random_checkpoint), device="cpu",
+                           keep_sgbm_px=threshold)(top, bottom, calib)
+        small = s.valid & (moved < threshold)
+        assert 0.2 < small.mean() < 0.8
+        np.testing.assert_array_equal(kept.disparity[small], s.disparity[small])
+        np.testing.assert_array_equal(kept.uncertainty[small], s.uncertainty[small])
+        np.testing.assert_array_equal(kept.disparity[~small], net.disparity[~small])
+        np.testing.assert_array_equal(kept.uncertainty[~small], net.uncertainty[~small])

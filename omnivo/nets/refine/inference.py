@@ -61,6 +61,8 @@ def save_refine_model(path: str | Path, model: RefineNet, meta: Mapping[str, Any
     return save_weights(path, weights_payload(STAGE, config_dict(model.cfg), model.state_dict(), meta, half))
 
 
+UINT8_MAX = 255.0
+"""Images are uint8: grey levels are divided by this."""
 FROZEN_SHAPES = 4
 """Input shapes whose traced network :class:`FrozenNet` keeps (the oldest is dropped beyond)."""
 
@@ -104,6 +106,15 @@ def _freeze(model: RefineNet, x: torch.Tensor, size: tuple[int, int]) -> torch.j
         return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
 
+def grey_image(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) uint8 RGB → (H, W) float32 grey in [0, 1] with the network's weights (:data:`.inputs.GREY`,
+    those of OpenCV's RGB2GRAY): the network's grey input, made here in one pass (the torch conversion
+    of a strided RGB tensor cost more than the input maps together)."""
+    import cv2
+
+    return cv2.cvtColor(rgb.astype(np.float32), cv2.COLOR_RGB2GRAY) * np.float32(1.0 / UINT8_MAX)
+
+
 def _tensor(a: np.ndarray, device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a)).to(device)
 
@@ -119,7 +130,7 @@ def predict(model: RefineNet, top: np.ndarray, bottom: np.ndarray, disparity: np
     model's device; net: the model's :class:`FrozenNet` (None: the eager model).
     """
     device = theta.device
-    img = lambda a: _tensor(a, device).permute(2, 0, 1)[None].float().div_(255.0)  # noqa: E731
+    img = lambda a: _tensor(grey_image(a), device)[None, None]  # noqa: E731
     m = lambda a: _tensor(a, device)[None, None]  # noqa: E731
     sig = np.where(np.isfinite(sigma), sigma, INVALID_SIGMA_PX).astype(np.float32)
     ev = _tensor(np.stack(evidence[:model.cfg.evidence_channels]) if model.cfg.evidence_channels

@@ -1,6 +1,6 @@
 """The network's input channels and output conversion (torch, batched; no numpy, no I/O).
 
-Shapes: images (B, 3, H, W) float in [0, 1]; ``disparity`` (B, 1, H, W) sgbm px (0 where invalid);
+Shapes: images (B, 3, H, W) RGB or (B, 1, H, W) grey (:func:`grey`), float in [0, 1]; ``disparity`` (B, 1, H, W) sgbm px (0 where invalid);
 ``valid`` (B, 1, H, W) bool; ``sigma`` (B, 1, H, W) sgbm uncertainty px (finite; invalid pixels get
 :data:`INVALID_SIGMA_PX`); ``evidence`` (B, E, H, W) the sgbm evidence maps; ``theta`` (B, 1, H, 1)
 polar angle of each row (rad). Disparities are on the bottom image: the bottom pixel (u, v) sees the
@@ -25,7 +25,9 @@ INVALID_SIGMA_PX = 64.0
 
 
 def grey(img: torch.Tensor) -> torch.Tensor:
-    """(B, 3, H, W) → (B, 1, H, W) grey."""
+    """(B, 3, H, W) → (B, 1, H, W) grey; a (B, 1, H, W) image is already grey."""
+    if img.shape[1] == 1:
+        return img
     return F.conv2d(img, img.new_tensor(GREY).view(1, 3, 1, 1))
 
 

@@ -3,11 +3,12 @@
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 from omnivo.errors import ConfigError
 from omnivo.nets.refine.config import RefineConfig, config_dict, refine_config
-from omnivo.nets.refine.inference import load_refine_model, save_refine_model
-from omnivo.nets.refine.inputs import build_inputs, warp_top
+from omnivo.nets.refine.inference import FrozenNet, grey_image, load_refine_model, save_refine_model
+from omnivo.nets.refine.inputs import build_inputs, grey, mean_2x2, space_to_depth, warp_top
 from omnivo.nets.refine.model import RefineNet, input_channels
 
 pytestmark = pytest.mark.usefixtures("one_torch_thread")  # tests/conftest.py
@@ -40,6 +41,61 @@ class TestWarp:
     def test_zero_disparity_is_identity(self):
         top = torch.rand(1, 3, 8, 16)
         np.testing.assert_allclose(warp_top(top, torch.zeros(1, 1, 8, 16)).numpy(), top.numpy(), atol=1e-6)
+
+
+    def test_offsets_are_warps_at_shifted_disparities(self):
+        g = torch.Generator().manual_seed(3)
+        top, d = torch.rand(2, 1, 16, 8, generator=g), 5.0 * torch.rand(2, 1, 16, 8, generator=g)
+        out = warp_top(top, d, (0.0, -1.5, 2.0))
+        assert out.shape == (2, 3, 16, 8)
+        for i, k in enumerate((0.0, -1.5, 2.0)):
+            torch.testing.assert_close(out[:, i:i + 1], warp_top(top, d + k), atol=1e-6, rtol=0)
+
+    def test_offsets_keep_the_channels_of_each_offset_together(self):
+        top = torch.rand(1, 3, 8, 4)
+        out = warp_top(top, torch.zeros(1, 1, 8, 4), (0.0, 1.0))
+        torch.testing.assert_close(out[:, :3], top)
+        torch.testing.assert_close(out[:, 3:, :-1], top[:, :, 1:])
+
+
+class TestInputHelpers:
+    def test_mean_2x2_is_avg_pool(self):
+        x = torch.randn(2, 5, 12, 18)
+        torch.testing.assert_close(mean_2x2(x), F.avg_pool2d(x, 2))
+
+    def test_mean_2x2_drops_an_odd_last_row_and_column(self):
+        x = torch.randn(1, 2, 7, 9)
+        torch.testing.assert_close(mean_2x2(x), F.avg_pool2d(x, 2))
+
+    def test_space_to_depth_is_pixel_unshuffle(self):
+        x = torch.randn(2, 7, 8, 12)
+        torch.testing.assert_close(space_to_depth(x), F.pixel_unshuffle(x, 2))
+
+    def test_grey_weights_and_a_grey_image_unchanged(self):
+        img = torch.zeros(1, 3, 2, 2)
+        img[:, 1] = 1.0
+        torch.testing.assert_close(grey(img), torch.full((1, 1, 2, 2), 0.587))
+        g = torch.rand(1, 1, 4, 4)
+        assert grey(g) is g
+
+    def test_grey_image_matches_the_tensor_grey(self):
+        rgb = np.random.default_rng(0).integers(0, 256, (6, 10, 3), dtype=np.uint8)
+        t = torch.from_numpy(rgb).permute(2, 0, 1)[None].float() / 255.0
+        np.testing.assert_allclose(grey_image(rgb), grey(t)[0, 0].numpy(), atol=1e-6)
+
+
+class TestFrozenNet:
+    def test_same_outputs_as_the_model_and_one_trace_per_shape(self):
+        net = _random_head(RefineNet(RefineConfig(widths=(8, 12, 16), blocks=(1, 1, 1)))).eval()
+        frozen = FrozenNet(net)
+        with torch.no_grad():
+            for h, w in ((32, 64), (32, 64), (24, 40)):
+                maps = _maps(b=1, h=h, w=w)
+                a = net.refine(*maps, full_sphere=True)
+                b = net.refine(*maps, full_sphere=True, net=frozen)
+                for x, y in zip(a, b):
+                    torch.testing.assert_close(x, y, atol=1e-4, rtol=0)
+        assert len(frozen._traced) == 2
 
 
 class TestShapes:
