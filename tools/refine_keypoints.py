@@ -134,7 +134,8 @@ def _print(name: str, res: dict) -> None:
           f"{100 * res['keep_share']:.1f} % of the keypoints")
     for k, f in figures.items():
         print(f"  {k:18s} valid {f['valid']:.3f} kept {f['kept']:.3f}  |e|/r median {f['rel_err_median']:.4f} "
-              f"mean {f['rel_err_mean']:.4f} p90 {f['rel_err_p90']:.4f} bias {f['rel_bias_median']:+.4f}  |e|/σ median {f['z_median']:.3f} "
+              f"mean {f['rel_err_mean']:.4f} p90 {f['rel_err_p90']:.4f} bias {f['rel_bias_median']:+.4f}  "
+              f"|e|/σ median {f['z_median']:.3f} "
               f"mean {f['z_mean']:.3f} >3: {100 * f['z_over_3']:.1f}%")
 
 
@@ -150,7 +151,8 @@ def main(argv=None) -> int:
     cfg = load_config()
     matchers = {"sgbm": load("sgbm"),
                 "refine": load("refine", checkpoint=args.checkpoint, device="cpu", keep_sgbm_px=0.0)}
-    out = {"step": args.step, "sigma_scales": args.sigma_scales, "keep_px": args.keep_px, "loadavg": os.getloadavg(), "sequences": {}}
+    out = {"step": args.step, "sigma_scales": args.sigma_scales, "keep_px": args.keep_px,
+           "loadavg": os.getloadavg(), "sequences": {}}
     for path in args.sequences:
         out["sequences"][path.name] = sequence_figures(path, args.step, args.sigma_scales, args.keep_px, matchers, cfg)
         _print(path.name, out["sequences"][path.name])

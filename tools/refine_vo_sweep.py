@@ -4,7 +4,8 @@
                                     [--out results/refine_vo_sweep.json]
 
 The stereo of every frame is computed once per sequence with ``sgbm`` and ``refine`` (the bundled
-checkpoint, the network's result everywhere: ``keep_sgbm_px=0``; :func:`omnivo.stereo.rig_stereo.frame_stereo` as ``omnivo run`` calls it) and cached in
+checkpoint, the network's result everywhere: ``keep_sgbm_px=0``;
+:func:`omnivo.stereo.rig_stereo.frame_stereo` as ``omnivo run`` calls it) and cached in
 ``--cache``; then ``omnivo.vo.run.run_sequence`` (what ``omnivo run SEQ --no-map`` does) tracks the
 sequence once per variant through the frame backend ``cached`` below, which reads the cache:
 
@@ -145,7 +146,8 @@ def main(argv=None) -> int:
             m = s.metrics or {}
             runs[name] = {"rte_m": m["rte_m"]["rmse"], "rre_deg": m["rre_deg"]["rmse"], "ate_m": m["ate_m"]["rmse"],
                           "lost": s.lost, "keyframes": s.keyframes}
-            print(f"{seq.name:16s} {name:18s} RTE {1000 * runs[name]['rte_m']:.3f} mm  RRE {runs[name]['rre_deg']:.4f}°  "
+            print(f"{seq.name:16s} {name:18s} RTE {1000 * runs[name]['rte_m']:.3f} mm  "
+                  f"RRE {runs[name]['rre_deg']:.4f}°  "
                   f"ATE {1000 * runs[name]['ate_m']:.2f} mm  lost {s.lost}", flush=True)
         args.out.parent.mkdir(parents=True, exist_ok=True)
         args.out.write_text(json.dumps(out, indent=1) + "\n")

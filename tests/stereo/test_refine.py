@@ -98,7 +98,8 @@ class TestResult:
 class TestKeepSgbm:
     def test_sgbm_kept_where_the_network_moves_it_little(self, random_checkpoint, room_pair):
         top, bottom, _, _, calib = room_pair
-        net = stereo.load("refine", checkpoint=str(random_checkpoint), device="cpu", keep_sgbm_px=0.0)(top, bottom, calib)
+        net = stereo.load("refine", checkpoint=str(random_checkpoint), device="cpu",
+                          keep_sgbm_px=0.0)(top, bottom, calib)
         s = stereo.load("sgbm")(top, bottom, calib)
         moved = np.abs(net.disparity - s.disparity)
         threshold = float(np.median(moved[s.valid]))  # about half the pixels are kept
