@@ -3,7 +3,7 @@
 ``omnivo stereo SEQ --stereo refine`` / ``omnivo run SEQ --stereo refine``; settings with ``--set``:
 ``checkpoint`` (an ``omnivo train --stage refine`` final.pt; default the bundled
 ``omnivo/nets/weights/refine.pt``), ``device`` (``auto``: the accelerator torch finds, else the CPU;
-or a torch device string), ``min_depth`` (sgbm's nearest depth, m).
+or a torch device string), ``min_depth`` (sgbm's nearest depth, m), ``keep_sgbm_px`` (see below).
 
 Pipeline: sgbm (:class:`.sgbm.SgbmMatcher`, its evidence features too) → the network
 (:mod:`omnivo.nets.refine`: bottom image, top image warped by the sgbm disparity, sgbm disparity,
@@ -11,7 +11,9 @@ validity, σ and evidence → a disparity residual and log σ at half resolution
 The residual also fills sgbm's holes, so every pixel of the rows sgbm covers (not within its
 ``polar_margin_deg`` of a pole) gets a disparity; it is clipped to [0, the row's ``min_depth``
 disparity]. The uncertainty is the predicted σ = exp(log σ) in disparity px, the scale of the Laplace
-error model it was trained with (the expected absolute error). Depth comes from the disparity with the
+error model it was trained with (the expected absolute error). Where the network moves a valid sgbm
+disparity by less than ``keep_sgbm_px`` (:data:`KEEP_SGBM_PX`), sgbm's disparity and σ are kept. On a
+CPU the network runs as a :class:`~omnivo.nets.refine.inference.FrozenNet` (traced once per image size). Depth comes from the disparity with the
 spherical-stereo geometry (:meth:`StereoResult.from_disparity`). The network (and torch) is loaded on
 first use; a missing checkpoint is reported then, as a :class:`~omnivo.errors.ConfigError`.
 """
