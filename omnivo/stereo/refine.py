@@ -13,8 +13,8 @@ The residual also fills sgbm's holes, so every pixel of the rows sgbm covers (no
 disparity]. The uncertainty is the predicted σ = exp(log σ) in disparity px, the scale of the Laplace
 error model it was trained with (the expected absolute error). Where the network moves a valid sgbm
 disparity by less than ``keep_sgbm_px`` (:data:`KEEP_SGBM_PX`), sgbm's disparity and σ are kept. On a
-CPU the network runs as a :class:`~omnivo.nets.refine.inference.FrozenNet` (traced once per image size). Depth comes from the disparity with the
-spherical-stereo geometry (:meth:`StereoResult.from_disparity`). The network (and torch) is loaded on
+CPU the network runs as a :class:`~omnivo.nets.refine.inference.FrozenNet` (traced once per image
+size). Depth comes from the disparity with the spherical-stereo geometry (:meth:`StereoResult.from_disparity`). The network (and torch) is loaded on
 first use; a missing checkpoint is reported then, as a :class:`~omnivo.errors.ConfigError`.
 """
 
@@ -33,11 +33,13 @@ from .sgbm import SgbmConfig, SgbmMatcher
 
 KEEP_SGBM_PX = 0.3
 """Default of ``keep_sgbm_px``. At textured pixels — where the tracker's keypoints are — sgbm's
-sub-pixel match (Gauss-Newton on the full-resolution images) is already precise, and the network's
-correction, predicted at half resolution and upsampled bilinearly, is small and mostly noise there:
-with it everywhere the odometry on ``sequences/sample`` and outdoor_s13 was worse than with sgbm
-(RTE 0.95 / 2.96 mm against 0.71 / 2.05 mm), keeping sgbm's value where the correction is below
-0.3 px made it as good (``tools/refine_vo_sweep.py``, README)."""
+sub-pixel match (Gauss-Newton on the full-resolution images) is already precise, while the network's
+correction, predicted at half resolution and upsampled bilinearly, carries that of neighbouring far or
+low-texture pixels: at the keypoints of two outdoor renders it biased the depth by +0.9 and +1.3 %
+(sgbm: −0.1, −1.0 %; ``tools/refine_keypoints.py``), and the odometry on ``sequences/sample`` and
+outdoor_s13 was worse than with sgbm (RTE 0.95 / 2.96 mm against 0.71 / 2.05 mm). Keeping sgbm's value
+where the correction is below 0.3 px (85–97 % of the keypoints) gave RTE within 2.1 % of sgbm's on the
+six odometry sequences (``tools/refine_vo_sweep.py``, README) for +0.4 % held-out MAE."""
 
 
 @dataclass(frozen=True)
@@ -112,7 +114,8 @@ class RefineMatcher(StereoMatcher):
         from omnivo.nets.refine.inference import predict
 
         base, features = self._sgbm.match_with_features(top, bottom, rig, tables.sgbm)
-        disparity, sigma = predict(self.model, top, bottom, base.disparity, base.valid, base.uncertainty, features,
+        model = self.model  # loads the network and its FrozenNet on first use
+        disparity, sigma = predict(model, top, bottom, base.disparity, base.valid, base.uncertainty, features,
                                    tables.theta, tables.full_sphere, self._net)
         full = tables.sgbm.scales[0]
         disparity = np.clip(disparity, 0.0, full.max_disp_rows)

@@ -70,8 +70,8 @@ FROZEN_SHAPES = 4
 class FrozenNet:
     """``model``'s forward for CPU inference: traced once per input shape, then frozen and optimised
     (``torch.jit.freeze`` + ``torch.jit.optimize_for_inference``: convolutions fused with their ReLU
-    and additions, MKLDNN layouts). It halves the network's time on a CPU (36 978 parameters,
-    depthwise convolutions) and gives the eager outputs within ~1e-5. On other devices it runs the
+    and additions, oneDNN layouts). It cuts the network's time on a CPU by a quarter (CPU time, one
+    thread) to a half (wall clock on a busy machine), and gives the eager outputs within ~1e-5. On other devices it runs the
     model itself. Call as the model: ``net(x, size)``."""
 
     def __init__(self, model: RefineNet):
@@ -107,9 +107,9 @@ def _freeze(model: RefineNet, x: torch.Tensor, size: tuple[int, int]) -> torch.j
 
 
 def grey_image(rgb: np.ndarray) -> np.ndarray:
-    """(H, W, 3) uint8 RGB → (H, W) float32 grey in [0, 1] with the network's weights (:data:`.inputs.GREY`,
-    those of OpenCV's RGB2GRAY): the network's grey input, made here in one pass (the torch conversion
-    of a strided RGB tensor cost more than the input maps together)."""
+    """(H, W, 3) uint8 RGB → (H, W) float32 grey in [0, 1] with the network's weights
+    (:data:`.inputs.GREY`, those of OpenCV's RGB2GRAY): the network's grey input, made in one pass (the
+    torch conversion of a strided RGB tensor cost more than all the other input maps)."""
     import cv2
 
     return cv2.cvtColor(rgb.astype(np.float32), cv2.COLOR_RGB2GRAY) * np.float32(1.0 / UINT8_MAX)
