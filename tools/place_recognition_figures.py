@@ -133,7 +133,8 @@ def evaluate_sequence(path: Path, every: int, desc: Descriptors, rng) -> dict:
         greys.append(cv2.cvtColor(seq[i].bottom, cv2.COLOR_RGB2GRAY))
         descs.append(desc.describe(greys[-1]))
     dbs = {k: desc.database(k) for k in KINDS}
-    queries = {v: {k: {"score": [], "right": [], "revisit": [], "query": [], "match": []} for k in QUERY_KINDS}
+    queries = {v: {k: {"score": [], "right": [], "revisit": [], "query": [], "match": [], "distance_m": []}
+                   for k in QUERY_KINDS}
                for v in VARIANTS}
     hybrid_seconds = []
     at = {i: n for n, i in enumerate(frames)}
@@ -155,7 +156,8 @@ def evaluate_sequence(path: Path, every: int, desc: Descriptors, rng) -> dict:
                                                                                    skip_recent=GAP_FRAMES, top=1)
                     q = queries[v][k]
                     q["score"].append(score)
-                    q["right"].append(bool(np.linalg.norm(pos[j] - pos[i]) <= REVISIT_RADIUS_M))
+                    q["distance_m"].append(round(float(np.linalg.norm(pos[j] - pos[i])), 3))
+                    q["right"].append(q["distance_m"][-1] <= REVISIT_RADIUS_M)
                     q["revisit"].append(revisit)
                     q["query"].append(i)
                     q["match"].append(j)
@@ -231,6 +233,19 @@ def pooled(runs: dict, variant: str, kind: str, names) -> dict:
     return {f: sum((runs[n]["queries"][variant][kind][f] for n in names), []) for f in ("score", "right", "revisit")}
 
 
+def wrong_distances(runs: dict, v: str, k: str, names, thresholds) -> dict:
+    """How far the wrong top-1s are from the query: all of them, and those that score in the top
+    quarter of the queries (what a threshold would let through first)."""
+    q = [runs[n]["queries"][v][k] for n in names]
+    dist, right, score = (np.concatenate([x[f] for x in q]) for f in ("distance_m", "right", "score"))
+    top = score >= np.quantile(thresholds, 0.75)
+    out = {}
+    for name, sel in (("all", ~right), ("top_quarter", ~right & top)):
+        out[name] = ({"n": int(sel.sum()), "median": round(float(np.median(dist[sel])), 3),
+                      "within_1m": round(float(np.mean(dist[sel] <= 1.0)), 3)} if sel.any() else {"n": 0})
+    return out
+
+
 def summarise(runs: dict, desc: Descriptors) -> dict:
     res = {"pooled": {}, "pooled_with_aliasing": {}, "aliasing": {}, "per_sequence": {}, "heading": {},
            "ms_per_descriptor": {}, "bytes_per_keyframe": {}, "query": {}}
@@ -241,6 +256,7 @@ def summarise(runs: dict, desc: Descriptors) -> dict:
             res[key][v] = {}
         for k in QUERY_KINDS:
             c = res["pooled"][v][k] = pr_curve(**pooled(runs, v, k, clean))
+            c["wrong_top1_distance_m"] = wrong_distances(runs, v, k, clean, c["thresholds"])
             res["pooled_with_aliasing"][v][k] = pr_curve(**pooled(runs, v, k, list(runs)))
             if k == "fourier":
                 c["at_loop_closure_min_similarity"] = at_threshold(**pooled(runs, v, k, clean), threshold=loop_threshold)
@@ -311,7 +327,7 @@ def main(argv=None) -> int:
         desc, rng = Descriptors(), np.random.default_rng(SEED)
         runs = {name: evaluate_sequence(render(args.root, size, name), args.every, desc, rng) for name in args.sequences}
         results[size] = summarise(runs, desc)
-        results[size]["top1"] = {v: {k: {n: {f: r["queries"][v][k][f] for f in ("query", "match", "right", "score")}
+        results[size]["top1"] = {v: {k: {n: {f: r["queries"][v][k][f] for f in ("query", "match", "distance_m", "score")}
                                          for n, r in runs.items()} for k in QUERY_KINDS} for v in VARIANTS}
     doc = {"command": "python tools/place_recognition_figures.py " + " ".join(argv if argv is not None else sys.argv[1:]),
            "every": args.every, "gap_frames": GAP_FRAMES, "revisit_radius_m": REVISIT_RADIUS_M,
@@ -327,6 +343,7 @@ def main(argv=None) -> int:
                 c = r["pooled"][v][k]
                 print(f"{v:11s} {k:8s} R@P100 {c['recall_at_100_precision']:.3f} (threshold "
                       f"{c['threshold_at_100_precision']})  AP {c['average_precision']:.3f}  top-1 {c['top1_precision']}"
+                      f"  wrong top-1 distance {c['wrong_top1_distance_m']}"
                       f"  aliasing {r['aliasing'][v].get(k)}  with aliasing: AP "
                       f"{r['pooled_with_aliasing'][v][k]['average_precision']:.3f}")
             print(f"   fourier at the loop threshold: {r['pooled'][v]['fourier']['at_loop_closure_min_similarity']}")

@@ -82,7 +82,8 @@ def main(argv=None) -> int:
     doc = {"command": "python tools/train_bow_vocabulary.py " + " ".join(argv if argv is not None else sys.argv[1:]),
            "sequences": {n: f"omnivo synth sequence ROOT/{n} --frames {TRAIN_FRAMES} --size {TRAIN_SIZE} --no-extras "
                          + " ".join(o) for n, o in TRAIN_SEQUENCES.items()},
-           "images": len(images), "descriptors": int(sum(len(d) for d in images)), "words": len(vocab), "iterations": args.iterations,
+           "images": len(images), "descriptors": int(sum(len(d) for d in images)), "words": len(vocab),
+           "iterations": args.iterations,
            "seed": args.seed, "training_seconds": round(seconds, 2), "file": args.out.name,
            "file_bytes": args.out.stat().st_size}
     OUT.parent.mkdir(exist_ok=True)

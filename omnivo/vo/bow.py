@@ -95,7 +95,8 @@ class Vocabulary:
                 words, idf = data["words"], data["idf"]
         except (OSError, KeyError, ValueError) as e:
             raise InputError(f"{path}: not a bag-of-words vocabulary ({e})") from e
-        if words.ndim != 2 or words.shape[1] != DESCRIPTOR_BYTES or words.dtype != np.uint8 or idf.shape != words.shape[:1]:
+        if (words.ndim != 2 or words.shape[1] != DESCRIPTOR_BYTES or words.dtype != np.uint8
+                or idf.shape != words.shape[:1]):
             raise InputError(f"{path}: vocabulary arrays of shapes {words.shape}, {idf.shape}; "
                              f"expected (K, {DESCRIPTOR_BYTES}) uint8 and (K,)")
         return cls(words, idf.astype(np.float32))
