@@ -18,7 +18,8 @@ the query by the Fourier yaw.  Ground truth: a query *revisits* when some such k
 Per size, pooled over the laps and the no-revisit arc (the twin rooms are reported apart: every
 candidate there is another place that looks the same, which only verification can reject): the
 precision-recall curve of thresholding the top-1 score, recall at 100 % precision, average precision
-(the area under that curve), top-1 precision (right top-1s among revisiting queries), and how many
+(the area under that curve), top-1 precision (right top-1s among revisiting queries), the same without the queries
+whose wrong top-1 is a near miss (within ``NEAR_MISS_M``), and how many
 twin-room queries score above the 100 %-precision threshold; heading invariance (similarity of an
 image to itself rolled by yaws of multiples of 90° and arbitrary yaws, and whether that beats every
 keyframe farther than the radius); time per descriptor and per query (also against a database of
@@ -53,6 +54,9 @@ GAP_FRAMES = 100
 """Candidates are keyframes more than this many frames older than the query (``LoopConfig.skip_recent_frames``)."""
 REVISIT_RADIUS_M = 0.5
 """A candidate within this distance of the query is the same place (any heading)."""
+NEAR_MISS_M = 1.0
+"""A wrong top-1 this close is a near miss (the verification accepts loops up to
+``LoopConfig.max_translation_m``): a second curve leaves such queries out."""
 HEADING_EVERY = 4
 """Heading invariance is measured on every this-many-th keyframe …"""
 HEADING_ROLLS = 6
@@ -229,8 +233,12 @@ def query_seconds(kind: str, dbs: list, descs: list) -> dict:
     return out
 
 
-def pooled(runs: dict, variant: str, kind: str, names) -> dict:
-    return {f: sum((runs[n]["queries"][variant][kind][f] for n in names), []) for f in ("score", "right", "revisit")}
+def pooled(runs: dict, variant: str, kind: str, names, near_misses: bool = True) -> dict:
+    """Score, right, revisit of the queries of ``names``; without the near misses when asked."""
+    q = {f: sum((runs[n]["queries"][variant][kind][f] for n in names), []) for f in ("score", "right", "revisit",
+                                                                                      "distance_m")}
+    keep = [near_misses or r or d > NEAR_MISS_M for r, d in zip(q["right"], q["distance_m"])]
+    return {f: [x for x, k in zip(q[f], keep) if k] for f in ("score", "right", "revisit")}
 
 
 def wrong_distances(runs: dict, v: str, k: str, names, thresholds) -> dict:
@@ -247,17 +255,22 @@ def wrong_distances(runs: dict, v: str, k: str, names, thresholds) -> dict:
 
 
 def summarise(runs: dict, desc: Descriptors) -> dict:
-    res = {"pooled": {}, "pooled_with_aliasing": {}, "aliasing": {}, "per_sequence": {}, "heading": {},
+    res = {"pooled": {}, "pooled_without_near_misses": {}, "pooled_with_aliasing": {}, "aliasing": {},
+           "per_sequence": {}, "heading": {},
            "ms_per_descriptor": {}, "bytes_per_keyframe": {}, "query": {}}
     clean = [n for n in runs if n not in ALIASING]
     loop_threshold = LoopConfig().min_similarity
     for v in VARIANTS:
-        for key in ("pooled", "pooled_with_aliasing", "aliasing", "per_sequence"):
+        for key in ("pooled", "pooled_without_near_misses", "pooled_with_aliasing", "aliasing", "per_sequence"):
             res[key][v] = {}
         for k in QUERY_KINDS:
             c = res["pooled"][v][k] = pr_curve(**pooled(runs, v, k, clean))
             c["wrong_top1_distance_m"] = wrong_distances(runs, v, k, clean, c["thresholds"])
             res["pooled_with_aliasing"][v][k] = pr_curve(**pooled(runs, v, k, list(runs)))
+            lenient = pr_curve(**pooled(runs, v, k, clean, near_misses=False))
+            res["pooled_without_near_misses"][v][k] = {f: lenient[f] for f in (
+                "recall_at_100_precision", "threshold_at_100_precision", "average_precision", "top1_precision",
+                "queries", "revisiting_queries")}
             if k == "fourier":
                 c["at_loop_closure_min_similarity"] = at_threshold(**pooled(runs, v, k, clean), threshold=loop_threshold)
             for n in set(runs) & set(ALIASING):
@@ -343,7 +356,8 @@ def main(argv=None) -> int:
                 c = r["pooled"][v][k]
                 print(f"{v:11s} {k:8s} R@P100 {c['recall_at_100_precision']:.3f} (threshold "
                       f"{c['threshold_at_100_precision']})  AP {c['average_precision']:.3f}  top-1 {c['top1_precision']}"
-                      f"  wrong top-1 distance {c['wrong_top1_distance_m']}"
+                      f"  wrong top-1 distance {c['wrong_top1_distance_m']}  without near misses "
+                      f"{r['pooled_without_near_misses'][v][k]}"
                       f"  aliasing {r['aliasing'][v].get(k)}  with aliasing: AP "
                       f"{r['pooled_with_aliasing'][v][k]['average_precision']:.3f}")
             print(f"   fourier at the loop threshold: {r['pooled'][v]['fourier']['at_loop_closure_min_similarity']}")
