@@ -2,7 +2,8 @@
 ORB words on the cubemap faces (``vo.bow``), on the loop-closure renders.
 
     python tools/place_recognition_figures.py [--root /tmp/omnivo_place] [--sizes 256x128 512x256]
-                                              [--every 5] [--sequences NAME ...]
+                                              [--every 5] [--sequences NAME ...] [--vocabulary NPZ]
+                                              [--out results/place_recognition.json]
 
 Renders the sequences when missing (``omnivo synth sequence ROOT/SIZE/NAME --frames 400 --size SIZE
 --no-extras`` plus the options of ``tools/loop_figures.py``'s SEQUENCES: two-lap walks indoors and
@@ -82,8 +83,9 @@ def render(root: Path, size: str, name: str) -> Path:
 class Descriptors:
     """The two descriptors behind one interface: describe (timed), similarity, a database, bytes."""
 
-    def __init__(self):
-        self.bow = bow.BowDescriber()
+    def __init__(self, vocabulary: Path = bow.VOCABULARY_FILE):
+        self.bow = bow.BowDescriber(bow.Vocabulary.load(vocabulary))
+        self.vocabulary_bytes = vocabulary.stat().st_size
         self.seconds = {k: {"wall": [], "cpu": []} for k in KINDS}
 
     def describe(self, grey: np.ndarray) -> dict:
@@ -298,7 +300,7 @@ def summarise(runs: dict, desc: Descriptors) -> dict:
     res["ms_per_descriptor"]["bow_over_fourier"] = {c: round(res["ms_per_descriptor"]["bow"][c]
                                                              / res["ms_per_descriptor"]["fourier"][c], 2)
                                                     for c in ("wall", "cpu")}
-    res["bytes_per_keyframe"]["bow_vocabulary_file"] = bow.VOCABULARY_FILE.stat().st_size
+    res["bytes_per_keyframe"]["bow_vocabulary_file"] = desc.vocabulary_bytes
     res["query"][HYBRID] = {"cpu_ms_sequence_database": round(1e3 * float(np.mean(
         sum((r["hybrid_cpu_s"] for r in runs.values()), []))), 3), "candidates": LoopConfig().candidates}
     return res
@@ -334,10 +336,13 @@ def main(argv=None) -> int:
     p.add_argument("--sizes", nargs="+", default=["256x128", "512x256"])
     p.add_argument("--every", type=int, default=5)
     p.add_argument("--sequences", nargs="+", default=list(NAMES), choices=list(LOOP_SEQUENCES))
+    p.add_argument("--vocabulary", type=Path, default=bow.VOCABULARY_FILE,
+                   help="BoW vocabulary (default: the committed one)")
+    p.add_argument("--out", type=Path, default=OUT, help="JSON written (and the PNG beside it)")
     args = p.parse_args(argv)
     results = {}
     for size in args.sizes:
-        desc, rng = Descriptors(), np.random.default_rng(SEED)
+        desc, rng = Descriptors(args.vocabulary), np.random.default_rng(SEED)
         runs = {name: evaluate_sequence(render(args.root, size, name), args.every, desc, rng) for name in args.sequences}
         results[size] = summarise(runs, desc)
         results[size]["top1"] = {v: {k: {n: {f: r["queries"][v][k][f] for f in ("query", "match", "distance_m", "score")}
@@ -345,10 +350,11 @@ def main(argv=None) -> int:
     doc = {"command": "python tools/place_recognition_figures.py " + " ".join(argv if argv is not None else sys.argv[1:]),
            "every": args.every, "gap_frames": GAP_FRAMES, "revisit_radius_m": REVISIT_RADIUS_M,
            "sequences": {n: " ".join(LOOP_SEQUENCES[n]) for n in args.sequences},
-           "bow": {"config": bow.BowConfig().__dict__, "words": len(bow.Vocabulary.load())}, "results": results}
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text(json.dumps(doc) + "\n")
-    plot(results, OUT.with_suffix(".png"))
+           "bow": {"config": bow.BowConfig().__dict__, "vocabulary": args.vocabulary.name,
+                   "words": len(bow.Vocabulary.load(args.vocabulary))}, "results": results}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(doc) + "\n")
+    plot(results, args.out.with_suffix(".png"))
     for size, r in results.items():
         print(f"== {size}")
         for v in VARIANTS:

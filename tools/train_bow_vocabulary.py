@@ -2,6 +2,7 @@
 
     python tools/train_bow_vocabulary.py [--root /tmp/omnivo_bow_train] [--words 1000] [--every 4]
                                          [--seed 0] [--out omnivo/vo/bow_vocabulary.npz]
+                                         [--json results/bow_vocabulary.json]
 
 Renders the training sequences when missing (``omnivo synth sequence ROOT/NAME --frames 80 --size
 512x256 --no-extras`` plus each one's layout and seed below: random walks, seeds that no evaluation
@@ -73,6 +74,7 @@ def main(argv=None) -> int:
     p.add_argument("--iterations", type=int, default=10)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", type=Path, default=VOCABULARY_FILE)
+    p.add_argument("--json", type=Path, default=OUT, help="the figures of the training")
     args = p.parse_args(argv)
     images = training_descriptors(args.root, args.every)
     t0 = time.perf_counter()
@@ -86,8 +88,8 @@ def main(argv=None) -> int:
            "iterations": args.iterations,
            "seed": args.seed, "training_seconds": round(seconds, 2), "file": args.out.name,
            "file_bytes": args.out.stat().st_size}
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text(json.dumps(doc, indent=1) + "\n")
+    args.json.parent.mkdir(parents=True, exist_ok=True)
+    args.json.write_text(json.dumps(doc, indent=1) + "\n")
     print(json.dumps(doc, indent=1))
     return 0
 
