@@ -274,6 +274,11 @@ class LoopConfig:
     max_translation_m: float = 0.75
     """Loops whose measured translation is longer are not used: flow across a longer baseline gives
     imprecise edges (outdoors at 256 × 128, loops 0.9–1.5 m long ended 8–12 cm off)."""
+    max_sigma_trans_m: float = 0.015
+    """A loop whose own translation σ (the largest of its covariance, before ``covariance_scale``)
+    is larger is rejected as imprecise, whatever the graph predicts: the χ² gate cannot stop a loop
+    whose error the odometry shares (outdoors under far depth, four loops measured 0.5–0.6 m long
+    that were 1.1–1.2 m passed it with χ² < 0.2; their σ was 2.9–4.9 cm)."""
     gate_probability: float = 0.999
     """χ² gate (6 dof): a loop whose difference to the graph's prediction is beyond this quantile of
     the predicted covariance (odometry chain + loop) is rejected."""

@@ -7,7 +7,8 @@
   turned by the descriptor's yaw (a whole-column roll of the full-sphere ERP, exact for a turn about
   the vertical axis), matched to the candidate with the tracker's own cubemap flow, aligned 3D–3D
   and refined photometrically; the loop needs ``min_inliers`` inliers that are ``min_inlier_ratio``
-  of the lifted matches.
+  of the lifted matches, and its own translation σ must be at most ``max_sigma_trans_m`` (a
+  precision requirement that does not rely on the graph's prediction).
 - **Gate** (:func:`gate`, in the tracking thread, against the graph): the difference between the
   loop's relative pose and the one the graph predicts must lie within the χ² quantile of the
   predicted covariance (the odometry chain's, compounded, plus the loop's).  A false loop is far
@@ -231,6 +232,10 @@ class Verifier:
             photo = refine(cand.photo, cur.photo, T, self.cfg.photometric, cov)
             if photo.success:
                 T, cov = photo.T_dst_src, photo.covariance
+        sigma = translation_sigma(cov)
+        if not sigma <= self.loops.max_sigma_trans_m:
+            res.reason = f"imprecise: translation σ {100 * sigma:.2f} cm > {100 * self.loops.max_sigma_trans_m:.2f} cm"
+            return res
         T_t_q = make_pose(R_q_t.T, np.zeros(3))
         res.T_match_query = T @ T_t_q
         # T_c_t · Exp(ε) · T_t_q = T_c_q · Exp(Ad(T_q_t) ε), Ad of a pure rotation = diag(R, R)
@@ -238,6 +243,14 @@ class Verifier:
         A[:3, :3] = A[3:, 3:] = R_q_t
         res.covariance = self.loops.covariance_scale * (A @ cov @ A.T)
         return res
+
+
+def translation_sigma(covariance: np.ndarray) -> float:
+    """The largest translation σ (m) of a pose covariance (6, 6) in (ω, v) order (nan if not finite)."""
+    block = covariance[3:, 3:]
+    if not np.all(np.isfinite(block)):
+        return float("nan")
+    return float(np.sqrt(max(np.linalg.eigvalsh(0.5 * (block + block.T)).max(), 0.0)))
 
 
 def tangent(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:

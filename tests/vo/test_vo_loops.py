@@ -4,15 +4,17 @@ structure (perceptual aliasing: no loop may be accepted)."""
 
 import math
 import time
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from omnivo.geometry.poses import euler_rig_rotation, invert, log_so3, make_pose, retract, rotation_angle
 from omnivo.geometry.rig import Rig
-from omnivo.stereo.gt_depth import GroundTruthDepth
+from omnivo.stereo.gt_depth import GroundTruthConfig, GroundTruthDepth
 from omnivo.vo.config import LoopConfig, OdometryConfig
-from omnivo.vo.loops import LoopClosure, LoopDatabase, LoopKeyframe, LoopResult, Verifier, chi2_threshold, gate
+from omnivo.vo.loops import (LoopClosure, LoopDatabase, LoopKeyframe, LoopResult, Verifier, chi2_threshold, gate,
+                             translation_sigma)
 from omnivo.vo.odometry import Odometry, compound
 from omnivo.vo.place_recognition import describe
 
@@ -91,13 +93,13 @@ class TestCompound:
         np.testing.assert_allclose(np.cov(np.array(samples).T), cov, atol=6e-5)
 
 
-def keyframe(index, place, heading_deg=0.0, room=None):
-    """A LoopKeyframe of the room seen from ``place`` (gt depth), and what made it."""
+def keyframe(index, place, heading_deg=0.0, room=None, disparity_sigma_px=GroundTruthConfig.uncertainty_px):
+    """A LoopKeyframe of the room seen from ``place`` (gt depth of that disparity σ), and what made it."""
     room = room or BoxRoom(half_size=(3.0, 1.5, 4.0), seed=2)
     T = make_pose(euler_rig_rotation(0.0, 0.0, heading_deg), np.asarray(place, float))
     frame = render_frames(room, [T], H, W)[0]
     cfg = OdometryConfig(stereo="gt")
-    vo = Odometry(cfg, GroundTruthDepth(), RIG)
+    vo = Odometry(cfg, GroundTruthDepth(GroundTruthConfig(uncertainty_px=disparity_sigma_px)), RIG)
     vo.track(frame)
     return LoopKeyframe.of(vo.keyframes.current, describe(frame.bottom[..., 0])), frame, vo, T
 
@@ -151,6 +153,35 @@ class TestVerifier:
             assert np.linalg.norm((invert(T_true) @ r.T_match_query)[:3, 3]) > 1.0
         chain = np.diag([math.radians(1.0) ** 2] * 3 + [0.05 ** 2] * 3)   # a drifting chain: 1°, 5 cm
         assert not gate(r, T_true, chain, LoopConfig()).accepted
+
+
+    def test_a_deliberately_imprecise_loop_is_rejected_whatever_the_graph_predicts(self):
+        """Far walls (a 20 × 24 m hall) and disparity σ 0.5 px: the verified loop is 20 cm / 1.5° off
+        (measured) with a translation σ of 2.9 cm; the precision rule rejects it before any gate."""
+        hall = BoxRoom(half_size=(10.0, 6.0, 12.0), seed=2)
+        match, _, _, T_m = keyframe(0, [0.5, 0.3, 0.2], room=hall, disparity_sigma_px=0.5)
+        q, frame, vo, T_q = keyframe(1, [0.6, 0.3, 0.27], 100.0, room=hall, disparity_sigma_px=0.5)
+        stereo = vo.keyframes.current.stereo
+        cfg = OdometryConfig(stereo="gt")
+        r = Verifier(cfg, RIG).verify_one(1, q.descriptor, frame.bottom, stereo, match)
+        assert r.reason.startswith("imprecise: translation σ") and not r.accepted
+        unbounded = replace(cfg, loops=replace(cfg.loops, max_sigma_trans_m=math.inf))
+        r = Verifier(unbounded, RIG).verify_one(1, q.descriptor, frame.bottom, stereo, match)
+        assert r.reason == "" and translation_sigma(r.covariance) > LoopConfig().max_sigma_trans_m
+        assert np.linalg.norm((invert(invert(T_m) @ T_q) @ r.T_match_query)[:3, 3]) > 0.1
+
+
+class TestTranslationSigma:
+    def test_the_largest_translation_sigma_of_a_rotated_covariance(self):
+        R = euler_rig_rotation(10.0, 20.0, 30.0)
+        cov = np.zeros((6, 6))
+        cov[:3, :3] = np.eye(3) * 1e-2                      # the rotation block does not count
+        cov[3:, 3:] = R @ np.diag([0.01 ** 2, 0.03 ** 2, 0.02 ** 2]) @ R.T
+        assert translation_sigma(cov) == pytest.approx(0.03, rel=1e-9)
+
+    def test_a_non_finite_covariance_has_no_sigma_and_is_never_precise(self):
+        sigma = translation_sigma(np.full((6, 6), np.nan))
+        assert math.isnan(sigma) and not sigma <= LoopConfig().max_sigma_trans_m
 
 
 def circle(n, laps, radius, seed=0):
