@@ -7,7 +7,8 @@ Renders the sequences when missing (``omnivo synth sequence ROOT/NAME --frames N
 --no-extras`` plus each one's layout and seed, below), then runs ``omnivo.vo.run.run_sequence`` on
 each with ``loops.enabled`` on and off (alternately, map on) and reports ATE / RTE, end-to-end fps,
 the loops accepted and how many of them are imprecise or false against the ground truth (measured
-relative pose off by more than ``IMPRECISE_LOOP_*`` / ``FALSE_LOOP_*``), the map accuracy and
+relative pose off by more than ``IMPRECISE_LOOP_*`` / ``FALSE_LOOP_*``), the scale figures (ATE after a
+Sim(3) alignment and its scale, the path length ratio, the loops' translation ratio), the map accuracy and
 completeness, the keyframe database's size per 1000 keyframes, and relocalisation after
 ``BLACK_FRAMES`` black frames (a copy of the indoor sequence with those frames' images black).
 Writes results/loop_figures.json (``--merge``: updates only the entries measured, keeping the
@@ -67,6 +68,8 @@ FPS_FRAMES = 200
 """The fps comparison: the first frames of the indoor sequence, loop closure on and off alternately,
 map off, ``--fps-repeats`` times each (the machine is shared: single runs vary by ±50 %)."""
 OUT = Path("results/loop_figures.json")
+PLOTS = Path("results/loop_figures")
+"""Top views of the revisiting sequences' loops-on trajectories, SE(3)- and Sim(3)-aligned."""
 
 
 def render(root: Path, name: str, frames: int) -> Path:
@@ -98,6 +101,43 @@ def loop_errors(loops, gt: np.ndarray) -> list[dict]:
     return out
 
 
+def scale_figures(s, gt: np.ndarray, loops) -> dict:
+    """What a scale bias does (loop closure in SE(3) cannot remove it): the ATE after a Sim(3)
+    alignment and its scale (evo's ``-as``), the ground truth's path length over the estimate's, and the
+    accepted loops' measured translations against the ground truth's (least-squares ratio, 1 = unbiased)."""
+    from evo.core.trajectory import PoseTrajectory3D
+
+    from omnivo.eval.trajectory import evaluate
+
+    g = gt[s.run.indices]
+    ref = PoseTrajectory3D(poses_se3=list(g), timestamps=s.timestamps.copy())
+    est = PoseTrajectory3D(poses_se3=list(s.poses), timestamps=s.timestamps.copy())
+    sim3 = evaluate(ref, est, align="sim3")
+    path = [float(np.linalg.norm(np.diff(p[:, :3, 3], axis=0), axis=1).sum()) for p in (g, s.poses)]
+    measured = np.array([lp.T_match_query[:3, 3] for lp in loops]).reshape(-1, 3)
+    true = np.array([(invert(gt[lp.match]) @ gt[lp.query])[:3, 3] for lp in loops]).reshape(-1, 3)
+    ratio = float(np.sum(measured * true) / np.sum(true * true)) if len(loops) else None
+    return {"ate_sim3_m": sim3.ate.stats.rmse, "sim3_scale": round(sim3.scale, 4),
+            "_xyz": {"ground truth": sim3.ref_xyz, "se3": s.evaluation.est_xyz, "sim3": sim3.est_xyz},
+            "path_ratio_gt_over_estimate": round(path[0] / path[1], 4),
+            "loop_translation_ratio_measured_over_gt": None if ratio is None else round(ratio, 4)}
+
+
+def plot_alignments(name: str, r: dict) -> list[str]:
+    """Top views of a loops-on trajectory against the ground truth, SE(3)- and Sim(3)-aligned
+    (PNG under ``PLOTS``): where a scale bias, not drift, is what remains."""
+    from omnivo.viz.plots import plot_trajectory_view
+
+    xyz, out = r["_xyz"], []
+    for align, label in (("se3", "SE(3)"), ("sim3", f"Sim(3), scale {r['sim3_scale']}")):
+        ate = r["ate_m"] if align == "se3" else r["ate_sim3_m"]
+        path = plot_trajectory_view(xyz["ground truth"], xyz[align], PLOTS / f"{name}_loops_on_{align}.png",
+                                    title=f"{name}, loop closure on: {label} alignment, ATE {100 * ate:.1f} cm",
+                                    est_label=f"estimate ({label})")
+        out.append(str(path))
+    return out
+
+
 def config(loops: bool) -> OdometryConfig:
     cfg = OdometryConfig()
     return dataclasses.replace(cfg, loops=dataclasses.replace(cfg.loops, enabled=loops))
@@ -115,7 +155,8 @@ def run(seq: Path, out: Path, loops: bool) -> dict:
             "false_loops": sum(e["error_m"] > FALSE_LOOP_M or e["error_deg"] > FALSE_LOOP_DEG for e in errors),
             "imprecise_loops": sum(e["error_m"] > IMPRECISE_LOOP_M or e["error_deg"] > IMPRECISE_LOOP_DEG for e in errors),
             "max_loop_error_m": max((e["error_m"] for e in errors), default=None),
-            "loop_errors": errors, "map": s.map_metrics, "loop_closure": doc["loop_closure"], "_summary": s}
+            "loop_errors": errors, **scale_figures(s, gt, s.loops), "map": s.map_metrics,
+            "loop_closure": doc["loop_closure"], "_summary": s}
 
 
 def black_copy(seq: Path, dst: Path) -> Path:
@@ -216,14 +257,20 @@ def main() -> None:
         for on in (True, False):
             r = run(seq, args.root / "runs" / f"{name}_{'on' if on else 'off'}", on)
             r.pop("_summary")
+            if on and name in REVISITING:
+                entry["plots"] = plot_alignments(name, r)
+            r.pop("_xyz")
             entry["loops_on" if on else "loops_off"] = r
         on, off = entry["loops_on"], entry["loops_off"]
         entry["ate_ratio"] = round(on["ate_m"] / off["ate_m"], 3)
         entry["rte_ratio"] = round(on["rte_m"] / off["rte_m"], 3)
+        entry["ate_sim3_ratio"] = round(on["ate_sim3_m"] / off["ate_sim3_m"], 3)
         entry["fps_ratio"] = round(on["end_to_end_fps"] / off["end_to_end_fps"], 3)
         results["sequences"][name] = entry
         print(f"{name}: ATE {off['ate_m'] * 100:.2f} -> {on['ate_m'] * 100:.2f} cm (x{entry['ate_ratio']}), "
-              f"RTE x{entry['rte_ratio']}, fps x{entry['fps_ratio']}, loops {on['loops_accepted']} "
+              f"RTE x{entry['rte_ratio']}, fps x{entry['fps_ratio']}, Sim3 ATE {off['ate_sim3_m'] * 100:.2f} -> "
+              f"{on['ate_sim3_m'] * 100:.2f} cm (scale {off['sim3_scale']} -> {on['sim3_scale']}, loops measured x"
+              f"{on['loop_translation_ratio_measured_over_gt']} of the truth), loops {on['loops_accepted']} "
               f"({on['false_loops']} false, {on['imprecise_loops']} imprecise), map {off['map']} -> {on['map']}", flush=True)
     closures = [e["loops_on"]["loop_closure"] for e in results["sequences"].values()]
     results["database_mb_per_1000_keyframes"] = round(
