@@ -33,6 +33,7 @@ import numpy as np
 from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.io.sequence import open_sequence
 from omnivo.vo.config import OdometryConfig
+from omnivo.vo.loops import tangent, translation_sigma
 from omnivo.vo.run import run_sequence
 
 SIZE = "256x128"
@@ -91,14 +92,37 @@ def revisits(gt: np.ndarray) -> dict:
             "path_m": round(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()), 2)}
 
 
+def whitened(T_a: np.ndarray, T_b: np.ndarray, covariance: np.ndarray) -> float:
+    """√(δᵀ Σ⁻¹ δ) of δ = Log(T_a⁻¹ T_b) under a covariance (6, 6) in (ω, v) order."""
+    d = tangent(T_a, T_b)
+    return float(np.sqrt(d @ np.linalg.solve(covariance, d)))
+
+
 def loop_errors(loops, gt: np.ndarray) -> list[dict]:
-    """Each accepted loop's measured T_match_query against the ground truth."""
+    """Each accepted loop's measured T_match_query against the ground truth, its own translation σ and
+    how many of its σ the error is (√(NEES / 6): 1 for a consistent covariance)."""
     out = []
     for lp in loops:
-        E = invert(invert(gt[lp.match]) @ gt[lp.query]) @ lp.T_match_query
+        T_true = invert(gt[lp.match]) @ gt[lp.query]
+        E = invert(T_true) @ lp.T_match_query
         out.append({**lp.to_json(), "error_m": round(float(np.linalg.norm(E[:3, 3])), 4),
-                    "error_deg": round(math.degrees(float(rotation_angle(E[:3, :3]))), 3)})
+                    "error_deg": round(math.degrees(float(rotation_angle(E[:3, :3]))), 3),
+                    "sigma_trans_m": round(translation_sigma(lp.covariance), 5),
+                    "error_in_sigmas": round(whitened(T_true, lp.T_match_query, lp.covariance) / math.sqrt(6), 2)})
     return out
+
+
+def loop_residuals(s, loops, robust_scale: float) -> dict:
+    """How the optimised graph treats its loop edges: each one's whitened residual √(δᵀ Σ⁻¹ δ) between
+    its measurement and the optimised relative pose (median, and the share beyond the robust kernel's
+    width, where the kernel down-weights it)."""
+    if not loops:
+        return {}
+    at = {int(i): k for k, i in enumerate(s.run.indices)}
+    r = np.array([whitened(invert(s.poses[at[lp.match]]) @ s.poses[at[lp.query]], lp.T_match_query, lp.covariance)
+                  for lp in loops])
+    return {"loop_residual_whitened_median": round(float(np.median(r)), 2),
+            "loop_residual_beyond_kernel_share": round(float(np.mean(r > robust_scale)), 3)}
 
 
 def scale_figures(s, gt: np.ndarray, loops) -> dict:
@@ -155,6 +179,8 @@ def run(seq: Path, out: Path, loops: bool) -> dict:
             "false_loops": sum(e["error_m"] > FALSE_LOOP_M or e["error_deg"] > FALSE_LOOP_DEG for e in errors),
             "imprecise_loops": sum(e["error_m"] > IMPRECISE_LOOP_M or e["error_deg"] > IMPRECISE_LOOP_DEG for e in errors),
             "max_loop_error_m": max((e["error_m"] for e in errors), default=None),
+            "loop_error_in_sigmas_median": float(np.median([e["error_in_sigmas"] for e in errors])) if errors else None,
+            **loop_residuals(s, s.loops, OdometryConfig().pose_graph.robust_scale),
             "loop_errors": errors, **scale_figures(s, gt, s.loops), "map": s.map_metrics,
             "loop_closure": doc["loop_closure"], "_summary": s}
 
