@@ -1,7 +1,7 @@
 """Loop closure figures: each rendered sequence tracked with and without loop closure, in the same run.
 
     python tools/loop_figures.py [--root /tmp/omnivo_loops] [--frames 400] [--sequences NAME ...] [--merge]
-                                 [--no-relocalisation] [--no-fps]
+                                 [--no-relocalisation] [--no-fps] [--stereo NAME]
 
 Renders the sequences when missing (``omnivo synth sequence ROOT/NAME --frames N --size 256x128
 --no-extras`` plus each one's layout and seed, below), then runs ``omnivo.vo.run.run_sequence`` on
@@ -69,6 +69,9 @@ FPS_FRAMES = 200
 """The fps comparison: the first frames of the indoor sequence, loop closure on and off alternately,
 map off, ``--fps-repeats`` times each (the machine is shared: single runs vary by ±50 %)."""
 OUT = Path("results/loop_figures.json")
+STEREO = OdometryConfig().stereo
+"""The stereo backend of the figures; another one (``--stereo gt``: the rendered depth, to tell the
+stereo's errors from the rest) fills ``sequences_stereo_NAME`` in the JSON instead of ``sequences``."""
 PLOTS = Path("results/loop_figures")
 """Top views of the revisiting sequences' loops-on trajectories, SE(3)- and Sim(3)-aligned."""
 
@@ -162,13 +165,13 @@ def plot_alignments(name: str, r: dict) -> list[str]:
     return out
 
 
-def config(loops: bool) -> OdometryConfig:
-    cfg = OdometryConfig()
+def config(loops: bool, stereo: str = STEREO) -> OdometryConfig:
+    cfg = OdometryConfig(stereo=stereo)
     return dataclasses.replace(cfg, loops=dataclasses.replace(cfg.loops, enabled=loops))
 
 
-def run(seq: Path, out: Path, loops: bool) -> dict:
-    s = run_sequence(seq, out, config=config(loops), progress=False)
+def run(seq: Path, out: Path, loops: bool, stereo: str = STEREO) -> dict:
+    s = run_sequence(seq, out, config=config(loops, stereo), progress=False)
     doc = json.loads((out / "run.json").read_text())
     gt = open_sequence(seq).gt_poses
     errors = loop_errors(s.loops, gt)
@@ -264,6 +267,8 @@ def main() -> None:
     ap.add_argument("--merge", action="store_true",
                     help="update the existing JSON's entries (sequences, relocalisation, fps) instead of replacing it")
     ap.add_argument("--no-fps", action="store_true", help="skip the fps comparison")
+    ap.add_argument("--stereo", default=STEREO,
+                    help=f"stereo backend of the sequence runs (default {STEREO}; another one fills sequences_stereo_NAME)")
     args = ap.parse_args()
     if args.fps_only:
         results = json.loads(OUT.read_text()) if OUT.exists() else {}
@@ -274,17 +279,18 @@ def main() -> None:
         return
     results = json.loads(OUT.read_text()) if args.merge and OUT.exists() else {}
     results.update({"size": SIZE, "frames": args.frames, "machine": "2 shared cores, loaded by other jobs"})
-    results.setdefault("sequences", {})
+    key, tag = ("sequences", "") if args.stereo == STEREO else (f"sequences_stereo_{args.stereo}", f"_{args.stereo}")
+    results.setdefault(key, {})
     for name in args.sequences:
         opts = SEQUENCES[name]
         seq = render(args.root, name, args.frames)
         entry = {"synth": f"omnivo synth sequence {name} --frames {args.frames} --size {SIZE} --no-extras "
                           + " ".join(opts), "revisits": revisits(open_sequence(seq).gt_poses)}
         for on in (True, False):
-            r = run(seq, args.root / "runs" / f"{name}_{'on' if on else 'off'}", on)
+            r = run(seq, args.root / "runs" / f"{name}{tag}_{'on' if on else 'off'}", on, args.stereo)
             r.pop("_summary")
             if on and name in REVISITING:
-                entry["plots"] = plot_alignments(name, r)
+                entry["plots"] = plot_alignments(name + tag, r)
             r.pop("_xyz")
             entry["loops_on" if on else "loops_off"] = r
         on, off = entry["loops_on"], entry["loops_off"]
@@ -292,8 +298,8 @@ def main() -> None:
         entry["rte_ratio"] = round(on["rte_m"] / off["rte_m"], 3)
         entry["ate_sim3_ratio"] = round(on["ate_sim3_m"] / off["ate_sim3_m"], 3)
         entry["fps_ratio"] = round(on["end_to_end_fps"] / off["end_to_end_fps"], 3)
-        results["sequences"][name] = entry
-        print(f"{name}: ATE {off['ate_m'] * 100:.2f} -> {on['ate_m'] * 100:.2f} cm (x{entry['ate_ratio']}), "
+        results[key][name] = entry
+        print(f"{name}{tag}: ATE {off['ate_m'] * 100:.2f} -> {on['ate_m'] * 100:.2f} cm (x{entry['ate_ratio']}), "
               f"RTE x{entry['rte_ratio']}, fps x{entry['fps_ratio']}, Sim3 ATE {off['ate_sim3_m'] * 100:.2f} -> "
               f"{on['ate_sim3_m'] * 100:.2f} cm (scale {off['sim3_scale']} -> {on['sim3_scale']}, loops measured x"
               f"{on['loop_translation_ratio_measured_over_gt']} of the truth), loops {on['loops_accepted']} "
