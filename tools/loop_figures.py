@@ -1,13 +1,14 @@
 """Loop closure figures: each rendered sequence tracked with and without loop closure, in the same run.
 
     python tools/loop_figures.py [--root /tmp/omnivo_loops] [--frames 400] [--sequences NAME ...] [--merge]
-                                 [--no-relocalisation] [--no-fps]
+                                 [--no-relocalisation] [--no-fps] [--stereo NAME]
 
 Renders the sequences when missing (``omnivo synth sequence ROOT/NAME --frames N --size 256x128
 --no-extras`` plus each one's layout and seed, below), then runs ``omnivo.vo.run.run_sequence`` on
 each with ``loops.enabled`` on and off (alternately, map on) and reports ATE / RTE, end-to-end fps,
 the loops accepted and how many of them are imprecise or false against the ground truth (measured
-relative pose off by more than ``IMPRECISE_LOOP_*`` / ``FALSE_LOOP_*``), the map accuracy and
+relative pose off by more than ``IMPRECISE_LOOP_*`` / ``FALSE_LOOP_*``), the scale figures (ATE after a
+Sim(3) alignment and its scale, the path length ratio, the loops' translation ratio), the map accuracy and
 completeness, the keyframe database's size per 1000 keyframes, and relocalisation after
 ``BLACK_FRAMES`` black frames (a copy of the indoor sequence with those frames' images black).
 Writes results/loop_figures.json (``--merge``: updates only the entries measured, keeping the
@@ -32,6 +33,7 @@ import numpy as np
 from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.io.sequence import open_sequence
 from omnivo.vo.config import OdometryConfig
+from omnivo.vo.loops import tangent, translation_sigma
 from omnivo.vo.run import run_sequence
 
 SIZE = "256x128"
@@ -67,6 +69,11 @@ FPS_FRAMES = 200
 """The fps comparison: the first frames of the indoor sequence, loop closure on and off alternately,
 map off, ``--fps-repeats`` times each (the machine is shared: single runs vary by ±50 %)."""
 OUT = Path("results/loop_figures.json")
+STEREO = OdometryConfig().stereo
+"""The stereo backend of the figures; another one (``--stereo gt``: the rendered depth, to tell the
+stereo's errors from the rest) fills ``sequences_stereo_NAME`` in the JSON instead of ``sequences``."""
+PLOTS = Path("results/loop_figures")
+"""Top views of the revisiting sequences' loops-on trajectories, SE(3)- and Sim(3)-aligned."""
 
 
 def render(root: Path, name: str, frames: int) -> Path:
@@ -88,23 +95,83 @@ def revisits(gt: np.ndarray) -> dict:
             "path_m": round(float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()), 2)}
 
 
+def whitened(T_a: np.ndarray, T_b: np.ndarray, covariance: np.ndarray) -> float:
+    """√(δᵀ Σ⁻¹ δ) of δ = Log(T_a⁻¹ T_b) under a covariance (6, 6) in (ω, v) order."""
+    d = tangent(T_a, T_b)
+    return float(np.sqrt(d @ np.linalg.solve(covariance, d)))
+
+
 def loop_errors(loops, gt: np.ndarray) -> list[dict]:
-    """Each accepted loop's measured T_match_query against the ground truth."""
+    """Each accepted loop's measured T_match_query against the ground truth, its own translation σ and
+    how many of its σ the error is (√(NEES / 6): 1 for a consistent covariance)."""
     out = []
     for lp in loops:
-        E = invert(invert(gt[lp.match]) @ gt[lp.query]) @ lp.T_match_query
+        T_true = invert(gt[lp.match]) @ gt[lp.query]
+        E = invert(T_true) @ lp.T_match_query
         out.append({**lp.to_json(), "error_m": round(float(np.linalg.norm(E[:3, 3])), 4),
-                    "error_deg": round(math.degrees(float(rotation_angle(E[:3, :3]))), 3)})
+                    "error_deg": round(math.degrees(float(rotation_angle(E[:3, :3]))), 3),
+                    "sigma_trans_m": round(translation_sigma(lp.covariance), 5),
+                    "error_in_sigmas": round(whitened(T_true, lp.T_match_query, lp.covariance) / math.sqrt(6), 2)})
     return out
 
 
-def config(loops: bool) -> OdometryConfig:
-    cfg = OdometryConfig()
+def loop_residuals(s, loops, robust_scale: float) -> dict:
+    """How the optimised graph treats its loop edges: each one's whitened residual √(δᵀ Σ⁻¹ δ) between
+    its measurement and the optimised relative pose (median, and the share beyond the robust kernel's
+    width, where the kernel down-weights it)."""
+    if not loops:
+        return {}
+    at = {int(i): k for k, i in enumerate(s.run.indices)}
+    r = np.array([whitened(invert(s.poses[at[lp.match]]) @ s.poses[at[lp.query]], lp.T_match_query, lp.covariance)
+                  for lp in loops])
+    return {"loop_residual_whitened_median": round(float(np.median(r)), 2),
+            "loop_residual_beyond_kernel_share": round(float(np.mean(r > robust_scale)), 3)}
+
+
+def scale_figures(s, gt: np.ndarray, loops) -> dict:
+    """What a scale bias does (loop closure in SE(3) cannot remove it): the ATE after a Sim(3)
+    alignment and its scale (evo's ``-as``), the ground truth's path length over the estimate's, and the
+    accepted loops' measured translations against the ground truth's (least-squares ratio, 1 = unbiased)."""
+    from evo.core.trajectory import PoseTrajectory3D
+
+    from omnivo.eval.trajectory import evaluate
+
+    g = gt[s.run.indices]
+    ref = PoseTrajectory3D(poses_se3=list(g), timestamps=s.timestamps.copy())
+    est = PoseTrajectory3D(poses_se3=list(s.poses), timestamps=s.timestamps.copy())
+    sim3 = evaluate(ref, est, align="sim3")
+    path = [float(np.linalg.norm(np.diff(p[:, :3, 3], axis=0), axis=1).sum()) for p in (g, s.poses)]
+    measured = np.array([lp.T_match_query[:3, 3] for lp in loops]).reshape(-1, 3)
+    true = np.array([(invert(gt[lp.match]) @ gt[lp.query])[:3, 3] for lp in loops]).reshape(-1, 3)
+    ratio = float(np.sum(measured * true) / np.sum(true * true)) if len(loops) else None
+    return {"ate_sim3_m": sim3.ate.stats.rmse, "sim3_scale": round(sim3.scale, 4),
+            "_xyz": {"ground truth": sim3.ref_xyz, "se3": s.evaluation.est_xyz, "sim3": sim3.est_xyz},
+            "path_ratio_gt_over_estimate": round(path[0] / path[1], 4),
+            "loop_translation_ratio_measured_over_gt": None if ratio is None else round(ratio, 4)}
+
+
+def plot_alignments(name: str, r: dict) -> list[str]:
+    """Top views of a loops-on trajectory against the ground truth, SE(3)- and Sim(3)-aligned
+    (PNG under ``PLOTS``): where a scale bias, not drift, is what remains."""
+    from omnivo.viz.plots import plot_trajectory_view
+
+    xyz, out = r["_xyz"], []
+    for align, label in (("se3", "SE(3)"), ("sim3", f"Sim(3), scale {r['sim3_scale']}")):
+        ate = r["ate_m"] if align == "se3" else r["ate_sim3_m"]
+        path = plot_trajectory_view(xyz["ground truth"], xyz[align], PLOTS / f"{name}_loops_on_{align}.png",
+                                    title=f"{name}, loop closure on: {label} alignment, ATE {100 * ate:.1f} cm",
+                                    est_label=f"estimate ({label})")
+        out.append(str(path))
+    return out
+
+
+def config(loops: bool, stereo: str = STEREO) -> OdometryConfig:
+    cfg = OdometryConfig(stereo=stereo)
     return dataclasses.replace(cfg, loops=dataclasses.replace(cfg.loops, enabled=loops))
 
 
-def run(seq: Path, out: Path, loops: bool) -> dict:
-    s = run_sequence(seq, out, config=config(loops), progress=False)
+def run(seq: Path, out: Path, loops: bool, stereo: str = STEREO) -> dict:
+    s = run_sequence(seq, out, config=config(loops, stereo), progress=False)
     doc = json.loads((out / "run.json").read_text())
     gt = open_sequence(seq).gt_poses
     errors = loop_errors(s.loops, gt)
@@ -115,7 +182,10 @@ def run(seq: Path, out: Path, loops: bool) -> dict:
             "false_loops": sum(e["error_m"] > FALSE_LOOP_M or e["error_deg"] > FALSE_LOOP_DEG for e in errors),
             "imprecise_loops": sum(e["error_m"] > IMPRECISE_LOOP_M or e["error_deg"] > IMPRECISE_LOOP_DEG for e in errors),
             "max_loop_error_m": max((e["error_m"] for e in errors), default=None),
-            "loop_errors": errors, "map": s.map_metrics, "loop_closure": doc["loop_closure"], "_summary": s}
+            "loop_error_in_sigmas_median": float(np.median([e["error_in_sigmas"] for e in errors])) if errors else None,
+            **loop_residuals(s, s.loops, OdometryConfig().pose_graph.robust_scale),
+            "loop_errors": errors, **scale_figures(s, gt, s.loops), "map": s.map_metrics,
+            "loop_closure": doc["loop_closure"], "_summary": s}
 
 
 def black_copy(seq: Path, dst: Path) -> Path:
@@ -197,6 +267,8 @@ def main() -> None:
     ap.add_argument("--merge", action="store_true",
                     help="update the existing JSON's entries (sequences, relocalisation, fps) instead of replacing it")
     ap.add_argument("--no-fps", action="store_true", help="skip the fps comparison")
+    ap.add_argument("--stereo", default=STEREO,
+                    help=f"stereo backend of the sequence runs (default {STEREO}; another one fills sequences_stereo_NAME)")
     args = ap.parse_args()
     if args.fps_only:
         results = json.loads(OUT.read_text()) if OUT.exists() else {}
@@ -207,23 +279,30 @@ def main() -> None:
         return
     results = json.loads(OUT.read_text()) if args.merge and OUT.exists() else {}
     results.update({"size": SIZE, "frames": args.frames, "machine": "2 shared cores, loaded by other jobs"})
-    results.setdefault("sequences", {})
+    key, tag = ("sequences", "") if args.stereo == STEREO else (f"sequences_stereo_{args.stereo}", f"_{args.stereo}")
+    results.setdefault(key, {})
     for name in args.sequences:
         opts = SEQUENCES[name]
         seq = render(args.root, name, args.frames)
         entry = {"synth": f"omnivo synth sequence {name} --frames {args.frames} --size {SIZE} --no-extras "
                           + " ".join(opts), "revisits": revisits(open_sequence(seq).gt_poses)}
         for on in (True, False):
-            r = run(seq, args.root / "runs" / f"{name}_{'on' if on else 'off'}", on)
+            r = run(seq, args.root / "runs" / f"{name}{tag}_{'on' if on else 'off'}", on, args.stereo)
             r.pop("_summary")
+            if on and name in REVISITING:
+                entry["plots"] = plot_alignments(name + tag, r)
+            r.pop("_xyz")
             entry["loops_on" if on else "loops_off"] = r
         on, off = entry["loops_on"], entry["loops_off"]
         entry["ate_ratio"] = round(on["ate_m"] / off["ate_m"], 3)
         entry["rte_ratio"] = round(on["rte_m"] / off["rte_m"], 3)
+        entry["ate_sim3_ratio"] = round(on["ate_sim3_m"] / off["ate_sim3_m"], 3)
         entry["fps_ratio"] = round(on["end_to_end_fps"] / off["end_to_end_fps"], 3)
-        results["sequences"][name] = entry
-        print(f"{name}: ATE {off['ate_m'] * 100:.2f} -> {on['ate_m'] * 100:.2f} cm (x{entry['ate_ratio']}), "
-              f"RTE x{entry['rte_ratio']}, fps x{entry['fps_ratio']}, loops {on['loops_accepted']} "
+        results[key][name] = entry
+        print(f"{name}{tag}: ATE {off['ate_m'] * 100:.2f} -> {on['ate_m'] * 100:.2f} cm (x{entry['ate_ratio']}), "
+              f"RTE x{entry['rte_ratio']}, fps x{entry['fps_ratio']}, Sim3 ATE {off['ate_sim3_m'] * 100:.2f} -> "
+              f"{on['ate_sim3_m'] * 100:.2f} cm (scale {off['sim3_scale']} -> {on['sim3_scale']}, loops measured x"
+              f"{on['loop_translation_ratio_measured_over_gt']} of the truth), loops {on['loops_accepted']} "
               f"({on['false_loops']} false, {on['imprecise_loops']} imprecise), map {off['map']} -> {on['map']}", flush=True)
     closures = [e["loops_on"]["loop_closure"] for e in results["sequences"].values()]
     results["database_mb_per_1000_keyframes"] = round(
