@@ -13,7 +13,8 @@ the previous checkpoint, and the disk used by the outputs (the spilled map keyfr
 log); at the end the peak including the map build.  The slope of the current RSS between the
 checkpoints (kB per frame) is what would grow over 36,000 frames.  The part ``graph`` measures
 the pose graph alone the same way (a chain of ``--frames`` poses with the tracker's two edges per
-frame, an ISAM2 update each): the share of that slope that is GTSAM's.  Each part runs in a fresh
+frame, a keyframe every 10 frames with two more, the frames between keyframes retired, an ISAM2
+update each): the share of that slope that is GTSAM's.  Each part runs in a fresh
 process; the figures go to stdout and into ``--out`` (the parts run replace theirs, the others are
 kept).  A tool, not a test (issue "Hours and crashes").
 """
@@ -38,6 +39,10 @@ MIB = 1024 * 1024
 HOUR_FRAMES = 36_000
 """An hour at 10 fps: what the slope is extrapolated to."""
 PARTS = ("no-map", "map", "graph")
+KEYFRAME_EVERY = 10
+"""Frames per keyframe in the part ``graph`` (the 5000-frame render: 518 keyframes, one per 9.7 frames)."""
+EXTRA_EDGES = 2
+"""Edges of a new keyframe from the keyframes before the current one (``keyframes.extra_edges``)."""
 
 
 def peak_rss_mb() -> float:
@@ -119,7 +124,10 @@ def one_run(args, seq_dir: Path, with_map: bool) -> dict:
 
 
 def graph_only(args) -> dict:
-    """RSS of a pose graph alone at the checkpoints (in the child process)."""
+    """RSS of a pose graph alone at the checkpoints (in the child process): the tracker's graph of a
+    chain, a keyframe every :data:`KEYFRAME_EVERY` frames (each frame an edge from its keyframe and
+    one from the previous frame, a keyframe two more from the keyframes before; the frames between
+    two keyframes retired at the later one), an ISAM2 update per frame."""
     import numpy as np
 
     from omnivo.geometry.poses import exp_so3, make_pose
@@ -131,21 +139,27 @@ def graph_only(args) -> dict:
     graph = PoseGraph(PoseGraphConfig())
     graph.add_pose(0, np.eye(4), prior=True)
     graph.update()
-    rows, T = [], np.eye(4)
+    rows, T, keyframes = [], np.eye(4), {0: np.eye(4)}  # keyframe → its pose (the bench keeps no more)
     for k in range(1, args.frames):
         T = T @ step
+        kf = max(keyframes)
         graph.add_pose(k, T)
-        graph.add_edge(k - 1, k, step, cov)  # the keyframe edge and the consecutive one
-        if k >= 2:
-            graph.add_edge(k - 2, k, step @ step, cov)
+        graph.add_edge(kf, k, np.linalg.inv(keyframes[kf]) @ T, cov)
+        if k - 1 != kf:
+            graph.add_edge(k - 1, k, step, cov)
+        if k % KEYFRAME_EVERY == 0:
+            for old in sorted(keyframes)[-EXTRA_EDGES - 1:-1]:
+                graph.add_edge(old, k, np.linalg.inv(keyframes[old]) @ T, cov)
+            graph.retire(range(kf + 1, k), kf)
+            keyframes[k] = T
         graph.update()
         graph.pose(k)
         if k + 1 in args.checkpoints:
-            rows.append({"frames": k + 1, "rss_mb": round(current_rss_mb(), 1)})
+            rows.append({"frames": k + 1, "rss_mb": round(current_rss_mb(), 1), "graph_variables": graph.num_variables})
     first, last = rows[min(1, len(rows) - 1)], rows[-1]
     slope = (last["rss_mb"] - first["rss_mb"]) * KIB / max(last["frames"] - first["frames"], 1)
-    return {"part": "graph", "frames": args.frames, "checkpoints": rows, "rss_slope_kb_per_frame": round(slope, 2),
-            "slope_between_frames": [first["frames"], last["frames"]],
+    return {"part": "graph", "frames": args.frames, "keyframe_every": KEYFRAME_EVERY, "checkpoints": rows,
+            "rss_slope_kb_per_frame": round(slope, 2), "slope_between_frames": [first["frames"], last["frames"]],
             "rss_growth_per_hour_mb": round(slope * HOUR_FRAMES / KIB, 1)}
 
 

@@ -76,6 +76,14 @@ class KeyframeStore:
         with np.load(self._path(key), allow_pickle=False) as data:
             return tuple(data[f"arr_{i}"] for i in range(len(data.files)))
 
+    def discard(self, key: int) -> None:
+        """Forget one keyframe (and delete its file); a missing key is ignored."""
+        if key in self._keys:
+            self._keys.remove(key)
+        self._memory.pop(key, None)
+        if self.folder is not None:
+            self._path(key).unlink(missing_ok=True)
+
     def items(self):
         """(key, arrays) of every keyframe, loaded one at a time."""
         for key in self._keys:

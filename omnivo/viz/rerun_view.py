@@ -26,7 +26,10 @@ Entities (all 3D ones under ``world``, the first camera frame: x right, y down, 
     world/keyframe/points           Points3D of the current keyframe's 3D points (coloured)
     world/map/mesh                  Mesh3D of the fused map (log_final)
     world/loops                     LineStrips3D: one segment per accepted loop, from the matched
-                                    keyframe to the query (redrawn on the optimised poses by log_final)
+                                    keyframe to the query; when a loop lands the trajectory, the
+                                    keyframes and the loops are redrawn on the corrected poses (the
+                                    FrameResult's ``corrected_trajectory``), and by log_final on the
+                                    optimised ones
     images/{top,bottom,disparity,depth,uncertainty,cubemap}
                                     the stereo pair, colour-mapped stereo maps and the cubemap
                                     faces in a 3 × 2 mosaic …
@@ -210,6 +213,9 @@ class FrameView:
     keyframe_colors: np.ndarray | None = None
     loops: tuple = ()
     """Loops that entered the graph at this frame: (query, match, correction_m, correction_deg) each."""
+    corrected: tuple[np.ndarray, np.ndarray] | None = None
+    """After those loops: (indices (N,), positions (N, 3)) of every frame so far on the corrected poses
+    (None: no loop landed)."""
 
 
 def frame_view(result: Any) -> FrameView:
@@ -233,6 +239,7 @@ def frame_view(result: Any) -> FrameView:
             keyframe_points=transform_points(result.keyframe_T_world_cam, points_kf),
             keyframe_colors=colormaps.colorize_depth(np.linalg.norm(points_kf, axis=1)),
             loops=tuple((lp.query, lp.match, lp.correction_m, lp.correction_deg) for lp in getattr(result, "loops", ())),
+            corrected=_corrected_positions(getattr(result, "corrected_trajectory", None)),
         )
     except AttributeError as e:
         raise InputError(f"cannot visualise a {type(result).__name__}: {e}") from None
@@ -464,8 +471,7 @@ class RerunLogger:
         self._logged_keyframe = view.keyframe_index
         if view.keyframe_index in self._est_positions:
             self._keyframes[view.keyframe_index] = self._est_positions[view.keyframe_index]
-            positions = np.stack([self._keyframes[i] for i in sorted(self._keyframes)])
-            rec.log(KEYFRAMES, rr.Points3D(positions, colors=KEYFRAME_RGB, radii=2 * self.config.point_radius_m))
+            self._draw_keyframes()
         if view.keyframe_points is None:
             return
         points = np.asarray(view.keyframe_points, dtype=np.float32).reshape(-1, 3)
@@ -473,11 +479,31 @@ class RerunLogger:
         colors = None if view.keyframe_colors is None else np.asarray(view.keyframe_colors)[keep]
         rec.log(KEYFRAME_POINTS, rr.Points3D(points[keep], colors=colors, radii=self.config.point_radius_m))
 
+    def _draw_keyframes(self) -> None:
+        positions = np.stack([self._keyframes[i] for i in sorted(self._keyframes)])
+        self.rec.log(KEYFRAMES, self._rr.Points3D(positions, colors=KEYFRAME_RGB, radii=2 * self.config.point_radius_m))
+
     def _log_loops(self, view: FrameView) -> None:
         if not view.loops:
             return
         self._loops += [(q, m) for q, m, *_ in view.loops]
+        if view.corrected is not None:
+            self._redraw_estimate(*view.corrected)
         self._draw_loops()
+
+    def _redraw_estimate(self, indices: np.ndarray, positions: np.ndarray) -> None:
+        """Draw the estimated trajectory and the keyframes anew on corrected positions (N, 3) of
+        frames ``indices`` (N,): the finished pieces of the strip are logged again (those the new
+        strip no longer has are cleared)."""
+        old_pieces = self._pieces.pop(TRAJECTORY_EST, 0)
+        by_index = dict(zip(np.asarray(indices).tolist(), np.asarray(positions, dtype=np.float64)))
+        self._keyframes = {k: by_index[k] for k in self._keyframes if k in by_index}
+        if self._keyframes:
+            self._draw_keyframes()
+        self._est_positions = by_index
+        self._log_strip(TRAJECTORY_EST, self._est_positions, ESTIMATE_RGB)
+        for n in range(self._pieces.get(TRAJECTORY_EST, 0), old_pieces):
+            self.rec.log(f"{TRAJECTORY_EST}/{TRAJECTORY_PAST}/{n}", self._rr.Clear(recursive=False))
 
     def _draw_loops(self) -> None:
         pos = {**self._keyframes, **self._est_positions}   # both ends are keyframes
@@ -507,11 +533,8 @@ class RerunLogger:
         """Log the optimised trajectory of ``run_result`` (if it has poses) and the map ``mesh``
         (a path to a mesh file, an Open3D ``TriangleMesh``, or None) at the last frame's time."""
         poses = _final_poses(run_result)
-        if poses is not None and len(poses):
-            if self._pieces.pop(TRAJECTORY_EST, 0):  # the odometry's pieces give way to the optimised strip
-                self.rec.log(f"{TRAJECTORY_EST}/{TRAJECTORY_PAST}", self._rr.Clear(recursive=True))
-            self._est_positions = dict(enumerate(_positions(poses)))
-            self._log_strip(TRAJECTORY_EST, self._est_positions, ESTIMATE_RGB)
+        if poses is not None and len(poses):  # the odometry's strip gives way to the optimised one
+            self._redraw_estimate(np.arange(len(poses)), _positions(poses))
             self._draw_loops()
         if mesh is not None:
             self.log_mesh(mesh)
@@ -582,6 +605,14 @@ def _server_executable() -> str:
 def _no_viewer(kind: str):
     raise InputError(f"--rerun {kind}: the '{VIEWER_EXECUTABLE}' viewer was not found (pip install rerun-sdk); "
                      f"use --rerun save:PATH.rrd instead")
+
+
+def _corrected_positions(trajectory) -> tuple[np.ndarray, np.ndarray] | None:
+    """(indices, positions (N, 3)) of a FrameResult's ``corrected_trajectory`` (None when it has none)."""
+    if trajectory is None:
+        return None
+    indices, poses = trajectory()
+    return np.asarray(indices, dtype=np.int64), _positions(poses)
 
 
 def _final_poses(run_result: Any) -> np.ndarray | None:

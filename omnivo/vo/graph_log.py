@@ -1,7 +1,7 @@
 """A pose graph that logs what it is given, and the replay of that log (a resumed run's graph).
 
 :class:`LoggedPoseGraph` is a :class:`~omnivo.vo.pose_graph.PoseGraph` that appends one JSON line
-per ``add_pose``, ``add_edge`` and ``update`` call to a file (floats as Python's shortest
+per ``add_pose``, ``add_edge``, ``retire`` and ``update`` call to a file (floats as Python's shortest
 round-trip text, so they come back bit for bit).  :func:`replay` feeds such a log, cut at a byte
 offset, to a fresh graph: the same calls in the same order give the estimates of the graph that
 wrote it (to rounding: GTSAM's parallel elimination can differ in the last bit, ~1e-16).  A pose takes ~0.1 kB of log and an edge ~1 kB: the log
@@ -21,7 +21,7 @@ from omnivo.io.files import truncate
 from .config import PoseGraphConfig
 from .pose_graph import PoseGraph
 
-POSE, EDGE, UPDATE = "pose", "edge", "update"
+POSE, EDGE, RETIRE, UPDATE = "pose", "edge", "retire", "update"
 
 
 def _floats(a: np.ndarray) -> list[float]:
@@ -53,6 +53,10 @@ class LoggedPoseGraph(PoseGraph):
         super().add_edge(key_a, key_b, T_a_b, covariance, robust)
         self._write({"op": EDGE, "a": int(key_a), "b": int(key_b), "T": _floats(T_a_b), "cov": _floats(covariance),
                      "robust": bool(robust)})
+
+    def retire(self, keys, anchor: int) -> None:
+        super().retire(keys, anchor)
+        self._write({"op": RETIRE, "keys": [int(k) for k in keys], "anchor": int(anchor)})
 
     def update(self) -> None:
         self._write({"op": UPDATE})
@@ -93,6 +97,8 @@ def _apply(graph: PoseGraph, r: dict) -> None:
         graph.add_pose(r["key"], np.reshape(r["T"], (4, 4)), prior=r["prior"])
     elif op == EDGE:
         graph.add_edge(r["a"], r["b"], np.reshape(r["T"], (4, 4)), np.reshape(r["cov"], (6, 6)), robust=r["robust"])
+    elif op == RETIRE:
+        graph.retire(r["keys"], r["anchor"])
     elif op == UPDATE:
         graph.update()
     else:

@@ -19,6 +19,7 @@ Accepted loops enter the pose graph through ``PoseGraph.add_edge`` (robust kerne
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass, field, replace
@@ -165,6 +166,13 @@ class Verifier:
         self._tables: PixelTables | None = None
         self._rng = np.random.default_rng(cfg.alignment.seed)
 
+    def rng_state(self) -> dict:
+        """The state of the alignment's random generator (RANSAC), to save and :meth:`set_rng_state`."""
+        return copy.deepcopy(self._rng.bit_generator.state)
+
+    def set_rng_state(self, state: dict) -> None:
+        self._rng.bit_generator.state = state
+
     def _tools(self, h: int, w: int):
         if self._matcher is None:
             self._matcher = CubemapMatcher(self.cfg.matching, h, w, self.rig.fov_deg, make_flow(self.cfg.flow),
@@ -296,6 +304,11 @@ class LoopClosure:
         self.rejected: list[LoopResult] = []
         self.relocalisations: list[LoopResult] = []
         self.verify_s = 0.0
+        self.gated_rng_state = self.verifier.rng_state()
+        """The worker verifier's random state after the last verification gated so far (the state
+        the verifications still pending started from: what a resumed run starts its verifier with)."""
+        self._rng_after: dict[int, dict] = {}
+        """Query keyframe → the verifier's random state after its verification (until gated)."""
         self._done: list[tuple[int, list[LoopResult]]] = []
         """Verifications done in this thread (no worker) with the frame they are due at, not yet gated."""
 
@@ -306,6 +319,7 @@ class LoopClosure:
         t = time.perf_counter()
         out = self.verifier.verify(query, bottom, stereo, candidates)
         self.verify_s += time.perf_counter() - t
+        self._rng_after[query.index] = self.verifier.rng_state()
         return out
 
     def on_frame(self, result, vo) -> list[LoopResult]:
@@ -313,14 +327,7 @@ class LoopClosure:
         if result.is_keyframe:
             view = vo.keyframes.current
             kf = LoopKeyframe.of(view, self._describe(result.bottom))
-            cands = self.db.query(kf.descriptor, result.index - self.cfg.skip_recent_frames, self.cfg.candidates,
-                                  self.cfg.min_similarity)
-            if cands:
-                due, args = result.index + self.cfg.latency_frames, (kf, result.bottom, view.stereo, cands)
-                if self.worker is None:
-                    self._done.append((due, self._verify(*args)))
-                else:
-                    self.worker.submit(due, self._verify, *args)
+            self.submit(kf, result.bottom, view.stereo)
             self.db.add(kf)
         ready = [r for due, r in self._done if due <= result.index]
         self._done = [(due, r) for due, r in self._done if due > result.index]
@@ -328,9 +335,24 @@ class LoopClosure:
             ready += self.worker.due(result.index)
         return self._gate_all(ready, vo)
 
+    def submit(self, kf: LoopKeyframe, bottom: np.ndarray, stereo: StereoResult) -> None:
+        """Query the database with a new keyframe and verify its candidates (in the worker), due
+        ``latency_frames`` after it (also what a resumed run does again for the keyframes whose
+        verification was still pending at its saved state)."""
+        cands = self.db.query(kf.descriptor, kf.index - self.cfg.skip_recent_frames, self.cfg.candidates,
+                              self.cfg.min_similarity)
+        if cands:
+            due, args = kf.index + self.cfg.latency_frames, (kf, bottom, stereo, cands)
+            if self.worker is None:
+                self._done.append((due, self._verify(*args)))
+            else:
+                self.worker.submit(due, self._verify, *args)
+
     def _gate_all(self, done: list[list[LoopResult]], vo) -> list[LoopResult]:
         now = []
         for results in done:
+            if results:
+                self.gated_rng_state = self._rng_after.pop(results[0].query)
             for r in results:
                 if r.reason == "":
                     r = vo.add_loop(r)

@@ -13,6 +13,7 @@ World frame = the first frame's bottom camera frame; poses are ``T_world_cam``.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 
@@ -107,6 +108,10 @@ class FrameResult:
     loops: list = field(default_factory=list)
     """Loops (:class:`omnivo.vo.loops.LoopResult`) that entered the graph at this frame, and the
     relocalisation of this frame (its ``query`` is this frame)."""
+    corrected_trajectory: Callable[[], tuple[np.ndarray, np.ndarray]] | None = None
+    """Set when loops entered the graph at this frame: ``corrected_trajectory()`` → (indices (N,),
+    T_world_cam (N, 4, 4)) of every frame so far on the graph's poses after them (computed when
+    called, which must be before the next frame is tracked: a live viewer redraws the path with it)."""
 
     def to_json(self) -> dict:
         """The line written to ``frames.jsonl`` (plain JSON types)."""
@@ -365,6 +370,7 @@ class Odometry:
                 reason = reason or f"new keyframe: {kf_reason}"
                 parent = (reloc.match, reloc.T_match_query, reloc.covariance) if reloc is not None else (kf.index, *state)
                 self._chain[frame.index] = parent
+                self.graph.retire([k for k in self._since_kf if k != kf.index], kf.index)
                 self._since_kf = {}
                 state = (np.eye(4), np.zeros((6, 6)))
             self._since_kf[frame.index] = state
@@ -464,6 +470,10 @@ class Odometry:
         """(N, 4, 4) current estimates of all frames tracked so far (for partial trajectories)."""
         return self.graph.poses(self._indices)
 
+    def trajectory(self) -> tuple[np.ndarray, np.ndarray]:
+        """(indices (N,), T_world_cam (N, 4, 4)): the current estimates of all frames tracked so far."""
+        return np.array(self._indices, dtype=np.int64), self.current_poses()
+
     def finish(self) -> RunResult:
         """Final optimisation; returns the optimised poses of every frame and the run totals."""
         if self._indices:
@@ -484,17 +494,28 @@ class Odometry:
             prev=None if self._prev is None else self._prev.index, prev_index=self._prev_index,
             T_world_prev=m.T_world_prev.reshape(-1).tolist(), velocity=m.velocity.reshape(-1).tolist(),
             since_tracked=m.since_tracked, velocity_known=m.velocity_known,
-            rng=self._rng.bit_generator.state, totals=dict(self._totals))
+            rng=self._rng.bit_generator.state, totals=dict(self._totals), lost_run=self._lost_run,
+            since_keyframe=[TrackerState.pose_entry(k, T, cov) for k, (T, cov) in self._since_kf.items()])
 
-    def restore(self, state: TrackerState, history: FrameHistory, frame_of) -> None:
+    def chain_after(self, key: int) -> list:
+        """The odometry chain's links of the keyframes after ``key``: ``[keyframe, parent, T (16),
+        covariance (36)]`` each (what a saved state appends; :meth:`restore` takes them back)."""
+        return [[k, p, *TrackerState.pose_entry(k, T, cov)[1:]] for k, (p, T, cov) in self._chain.items() if k > key]
+
+    def view_of(self, frame) -> TrackedView:
+        """A frame's view as tracking computes it (stereo, keypoints, lifting), without tracking it."""
+        return self._prepare(frame, None, _Timer())[0]
+
+    def restore(self, state: TrackerState, history: FrameHistory, frame_of, chain: list = ()) -> None:
         """Continue after a saved state: ``self.graph`` already holds the run's graph (replayed),
-        history the frames tracked, and ``frame_of(index)`` gives a sequence frame, whose view is
-        recomputed (stereo, keypoints, lifting) for the keyframes and the previous frame."""
+        history the frames tracked, chain the :meth:`chain_after` links saved, and ``frame_of(index)``
+        gives a sequence frame, whose view is recomputed (stereo, keypoints, lifting) for the
+        keyframes and the previous frame."""
         views: dict[int, TrackedView] = {}
 
         def view(index: int) -> TrackedView:
             if index not in views:
-                views[index] = self._prepare(frame_of(index), None, _Timer())[0]
+                views[index] = self.view_of(frame_of(index))
             return views[index]
 
         for index in state.recent_keyframes:
@@ -509,3 +530,8 @@ class Odometry:
         self._totals = dict(state.totals)
         self._indices, self._timestamps = list(history.indices), list(history.timestamps)
         self._statuses = [FrameStatus(s) for s in history.statuses]
+        self._lost_run = state.lost_run
+        self._since_kf = {k: (T, cov) for k, T, cov in map(TrackerState.from_entry, state.since_keyframe)}
+        for k, parent, T, cov in chain:
+            _, T_parent_k, cov_parent_k = TrackerState.from_entry([k, T, cov])
+            self._chain[int(k)] = (int(parent), T_parent_k, cov_parent_k)

@@ -5,17 +5,36 @@ Poses are ``T_world_cam`` (4×4 numpy); an edge ``(a, b, T_a_b, covariance)`` me
 (rotation, translation), as returned by :func:`omnivo.vo.alignment.align`.
 Each :meth:`PoseGraph.update` hands the new factors and values to ISAM2, whose cost does not grow
 with the length of a chain-like graph.
+
+Bounded memory: the tracker retires (:meth:`~PoseGraph.retire`) the frames between two keyframes once
+no new edge can reach them; ``marginalise_after_keyframes`` retirements later (their keyframes have
+settled) the next update marginalises them.  The ISAM2 is GTSAM's ``IncrementalFixedLagSmoother``
+with the "time" used only as a label: every pose is stamped :data:`KEEP` when it comes (never
+leaves) and a retired one 0 in the update that marginalises it (the smoother orders it first and
+re-eliminates its part of the Bayes tree, so that it is a leaf for ``ISAM2.marginalizeLeaves``; its
+information stays as a linear factor on the poses around it).  From then on a retired pose is its
+anchor keyframe's estimate times the relative pose it had just before (12 floats), so it follows
+later corrections (loops) of its keyframe.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
 from .config import PoseGraphConfig
 
 ROT_DOF = 3
+KEEP = 1e15
+"""The smoother's timestamp of a pose that stays in the graph (far after any other, see the module
+docstring); a pose to marginalise now gets :data:`LEAVE`."""
+LEAVE = 0.0
+SMOOTHER_LAG = 1.0
+"""The smoother marginalises the poses stamped more than this before its latest (:data:`KEEP`)."""
 MAX_EDGE_VARIANCE = 4.0
 """Largest eigenvalue of an edge covariance (rad² / m²; σ = 2 m or 115°: no information)."""
 
@@ -37,6 +56,23 @@ def _robust(base, kernel: str, scale: float):
     return gtsam.noiseModel.Robust.Create(estimators[kernel].Create(scale), base)
 
 
+@dataclass
+class RetiredPoses:
+    """Poses marginalised out of ISAM2, kept relative to a pose that stays: T_world_key =
+    T_world_anchor · T_anchor_key."""
+
+    anchor: int
+    keys: np.ndarray
+    """(n,) int64, increasing."""
+    T_anchor_key: np.ndarray
+    """(n, 3, 4) the top rows of the relative poses."""
+
+    def relative(self, key: int) -> np.ndarray:
+        """T_anchor_key (4, 4) of one of ``keys``."""
+        i = int(np.searchsorted(self.keys, key))
+        return np.vstack([self.T_anchor_key[i], [0.0, 0.0, 0.0, 1.0]])
+
+
 class PoseGraph:
     """Incremental pose graph over integer keys (frame indices)."""
 
@@ -49,18 +85,27 @@ class PoseGraph:
         # QR: Cholesky reported an indeterminate system on a well-constrained chain (a rendered
         # outdoor sequence, uniform-weighted alignments); QR solves it.
         params.setFactorization("QR")
-        self._isam = gtsam.ISAM2(params)
+        self._isam = gtsam.IncrementalFixedLagSmoother(SMOOTHER_LAG, params)
         self._graph = gtsam.NonlinearFactorGraph()
         self._values = gtsam.Values()
-        self._keys: set[int] = set()
+        self._live: set[int] = set()
+        """The keys that are ISAM2 variables (the others are retired)."""
+        self._stamps: dict[int, float] = {}
+        """The smoother's timestamps of the next update (the new poses, the poses to marginalise)."""
+        self._waiting: deque[tuple[list[int], int]] = deque()
+        """Retired (keys, anchor), not yet marginalised, oldest first."""
+        self._retired: list[RetiredPoses] = []
+        self._retired_first: list[int] = []
+        """The first key of each of ``_retired`` (they do not overlap, in increasing order)."""
         self._estimate = None
         self.num_edges = 0
+        self.num_marginalised = 0
         floor = np.r_[np.full(ROT_DOF, math.radians(cfg.min_sigma_rot_deg)),
                       np.full(ROT_DOF, cfg.min_sigma_trans_m)]
         self._cov_floor = np.diag(floor ** 2)
 
     def __contains__(self, key: int) -> bool:
-        return key in self._keys
+        return key in self._live or self._retired_of(key) is not None
 
     def add_pose(self, key: int, T_world_cam_init: np.ndarray, prior: bool = False) -> None:
         """Add a pose variable with its initial guess; ``prior`` pins it (the first pose)."""
@@ -68,7 +113,8 @@ class PoseGraph:
 
         pose = gtsam.Pose3(np.asarray(T_world_cam_init, dtype=np.float64))
         self._values.insert(key, pose)
-        self._keys.add(key)
+        self._live.add(key)
+        self._stamps[key] = KEEP
         if prior:
             sigmas = np.full(2 * ROT_DOF, self.cfg.prior_sigma)
             self._graph.add(gtsam.PriorFactorPose3(key, pose, gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
@@ -104,25 +150,69 @@ class PoseGraph:
                   np.full(ROT_DOF, self.cfg.fallback_sigma_trans_m)]
         return np.diag(s ** 2)
 
+    def retire(self, keys, anchor: int) -> None:
+        """No new edge will reach the poses ``keys`` (the frames between two keyframes): they are
+        marginalised at the ``marginalise_after_keyframes``-th later call's next update and kept
+        relative to ``anchor`` (a pose that is never retired: their keyframe)."""
+        if self.cfg.marginalise_after_keyframes is not None and len(keys):
+            self._waiting.append(([int(k) for k in keys], int(anchor)))
+
     def update(self) -> None:
         """Run one ISAM2 update with the factors and values added since the last one (they are
-        handed over even when GTSAM raises, so a later update does not add them twice)."""
+        handed over even when GTSAM raises, so a later update does not add them twice); marginalise
+        the oldest retired poses when their lag is over."""
         import gtsam
 
-        graph, values = self._graph, self._values
-        self._graph, self._values, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), None
-        self._isam.update(graph, values)
+        graph, values, stamps = self._graph, self._values, self._stamps
+        self._graph, self._values, self._stamps, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}, None
+        lag = self.cfg.marginalise_after_keyframes
+        leaving = None
+        if lag is not None and len(self._waiting) > lag:
+            leaving = self._waiting.popleft()
+            keys, anchor = leaving
+            T_anchor_world = np.linalg.inv(self.pose(anchor))
+            rel = np.stack([(T_anchor_world @ self.pose(k))[:3] for k in keys])
+            stamps.update(dict.fromkeys(keys, LEAVE))
+        self._isam.update(graph, values, stamps)
+        if leaving is not None:
+            self._live.difference_update(keys)
+            self._retired.append(RetiredPoses(anchor, np.asarray(keys, dtype=np.int64), rel))
+            self._retired_first.append(keys[0])
+            self.num_marginalised += len(keys)
 
     def _current(self):
         if self._estimate is None:
             self._estimate = self._isam.calculateEstimate()
         return self._estimate
 
+    def _retired_of(self, key: int) -> RetiredPoses | None:
+        """The retired poses holding ``key`` (None when it was never retired)."""
+        i = bisect.bisect_right(self._retired_first, key) - 1
+        return self._retired[i] if i >= 0 and key in self._retired[i].keys else None
+
+    def _retired_pose(self, key: int, pose_of) -> np.ndarray:
+        r = self._retired_of(key)
+        if r is None:
+            raise KeyError(f"the pose graph has no pose {key}")
+        return pose_of(r.anchor) @ r.relative(key)
+
     def pose(self, key: int) -> np.ndarray:
         """Current estimate of one pose, T_world_cam (4, 4)."""
-        return self._isam.calculateEstimatePose3(key).matrix()
+        if key in self._live:
+            return self._isam.calculateEstimatePose3(key).matrix()
+        return self._retired_pose(key, self.pose)
 
     def poses(self, keys) -> np.ndarray:
         """Current estimates (N, 4, 4) of ``keys``."""
         est = self._current()
-        return np.stack([est.atPose3(k).matrix() for k in keys]) if len(keys) else np.zeros((0, 4, 4))
+
+        def one(k):
+            return est.atPose3(k).matrix() if k in self._live else self._retired_pose(k, one)
+
+        return np.stack([one(k) for k in keys]) if len(keys) else np.zeros((0, 4, 4))
+
+    @property
+    def num_variables(self) -> int:
+        """Poses that are ISAM2 variables now (the others are marginalised)."""
+        return len(self._live)
+

@@ -4,6 +4,9 @@ A run keeps, beside its outputs:
 
 - ``resume/setup.json`` (written once): the sequence folder, the config, the frames to track;
 - ``resume/graph.jsonl``: every pose-graph call (:mod:`omnivo.vo.graph_log`), appended;
+- ``resume/chain.jsonl``: the odometry chain's link of every keyframe (what the loop gate compounds),
+  appended at each save;
+- with loop closure on, its database, results and random states (:mod:`omnivo.vo.loop_state`);
 - ``resume/state.json``, replaced atomically every :data:`SAVE_EVERY_FRAMES` frames: the frame just
   finished, the sizes of ``frames.jsonl`` and of the graph log at that moment, the tracker's
   :class:`~omnivo.vo.tracker_state.TrackerState` and the stage totals (a few kB, whatever the
@@ -25,8 +28,9 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from omnivo.errors import InputError
-from omnivo.io.files import write_text_atomic
+from omnivo.io.files import truncate, write_text_atomic
 
+from .loop_state import LoopState, LoopStateSaver
 from .run_outputs import FRAMES_FILE
 from .tracker_state import FrameHistory, TrackerState
 
@@ -34,6 +38,7 @@ RESUME_DIR = "resume"
 SETUP_FILE = "setup.json"
 STATE_FILE = "state.json"
 GRAPH_LOG = "graph.jsonl"
+CHAIN_LOG = "chain.jsonl"
 MAP_KEYFRAMES_DIR = "map_keyframes"
 SAVE_EVERY_FRAMES = 10
 """The state is saved after frames 0, 10, 20, …: creating and renaming a file costs about a
@@ -64,6 +69,10 @@ class SavedState:
     tracker: dict
     """``TrackerState.to_json()``."""
     stage_totals: dict
+    chain_size: int = 0
+    """Bytes of the chain log up to that frame."""
+    loops: dict | None = None
+    """``LoopState`` as a dict (None with loop closure off)."""
 
 
 @dataclass
@@ -74,9 +83,20 @@ class ResumePoint:
     state: SavedState
     history: FrameHistory
 
+    chain: list
+    """The odometry chain's links saved (``Odometry.chain_after``)."""
+
     @property
     def tracker(self) -> TrackerState:
         return TrackerState.from_json(self.state.tracker)
+
+    @property
+    def loops(self) -> LoopState | None:
+        return None if self.state.loops is None else LoopState(**self.state.loops)
+
+
+def resume_dir(out: Path) -> Path:
+    return Path(out) / RESUME_DIR
 
 
 def graph_log_path(out: Path) -> Path:
@@ -88,24 +108,39 @@ def map_keyframes_dir(out: Path) -> Path:
 
 
 class StateSaver:
-    """Writes ``OUT/resume/`` as a run goes (see the module docstring)."""
+    """Writes ``OUT/resume/`` as a run goes (see the module docstring); ``chain_last``: the last
+    keyframe whose chain link is saved already (a resumed run's), ``loops``: the loop state's saver
+    (with loop closure on)."""
 
-    def __init__(self, out: Path):
+    def __init__(self, out: Path, chain_last: int = -1, loops: LoopStateSaver | None = None):
         self.folder = Path(out) / RESUME_DIR
+        self.chain_last = chain_last
+        self.loops = loops
 
-    def start(self, setup: RunSetup) -> None:
+    def start(self, setup: RunSetup, with_loops: bool) -> None:
         """A new run: forget any older saved state, write the setup."""
         self.remove()
         self.folder.mkdir(parents=True)
         write_text_atomic(self.folder / SETUP_FILE, json.dumps(asdict(setup)))
+        if with_loops:
+            self.loops = LoopStateSaver(self.folder)
 
-    def save(self, frame: int, vo, frames_size: int, stage_totals: dict) -> None:
+    def save(self, frame: int, vo, frames_size: int, stage_totals: dict, loops=None) -> None:
         """The state after ``frame`` (its lines written; ``vo.graph`` a LoggedPoseGraph, flushed
-        here), when ``frame`` is a multiple of :data:`SAVE_EVERY_FRAMES`."""
+        here; ``loops`` the run's LoopClosure or None), when ``frame`` is a multiple of
+        :data:`SAVE_EVERY_FRAMES`."""
         if frame % SAVE_EVERY_FRAMES:
             return
+        links = vo.chain_after(self.chain_last)
+        with open(self.folder / CHAIN_LOG, "a", encoding="utf-8") as log:
+            log.writelines(json.dumps(link) + "\n" for link in links)
+            chain_size = log.tell()
+        if links:
+            self.chain_last = links[-1][0]
+        loop_state = None if loops is None else asdict(self.loops.save(loops))
         state = SavedState(frame=int(frame), frames_size=int(frames_size), graph_size=vo.graph.flush(),
-                           tracker=vo.state().to_json(), stage_totals=dict(stage_totals))
+                           tracker=vo.state().to_json(), stage_totals=dict(stage_totals), chain_size=chain_size,
+                           loops=loop_state)
         write_text_atomic(self.folder / STATE_FILE, json.dumps(asdict(state)))
 
     def remove(self) -> None:
@@ -157,4 +192,23 @@ def load_resume_point(out: str | Path) -> ResumePoint:
     history = read_history(out / FRAMES_FILE, state.frames_size)
     if not history.indices or history.indices[-1] != state.frame:
         raise InputError(f"{out / FRAMES_FILE}: does not end at the saved frame {state.frame}")
-    return ResumePoint(setup, state, history)
+    return ResumePoint(setup, state, history, read_chain(folder / CHAIN_LOG, state.chain_size))
+
+
+def read_chain(path: Path, size: int) -> list:
+    """The chain links of the first ``size`` bytes of the chain log (cut there; InputError naming
+    the file when it is shorter or a line is not a link)."""
+    if size == 0:
+        return []
+    if not path.is_file() or path.stat().st_size < size:
+        raise InputError(f"{path}: the chain log is missing or shorter than the saved state ({size} bytes)")
+    truncate(path, size)
+    links = []
+    with open(path, encoding="utf-8") as f:
+        for number, line in enumerate(f, start=1):
+            try:
+                key, parent, T, cov = json.loads(line)
+                links.append([int(key), int(parent), list(T), list(cov)])
+            except (ValueError, TypeError) as exc:
+                raise InputError(f"{path}: line {number}: not a chain link ({exc})") from None
+    return links

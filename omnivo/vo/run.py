@@ -50,7 +50,8 @@ from .config import OdometryConfig, load_config
 from .graph_log import LoggedPoseGraph, replay
 from .loops import LoopClosure
 from .odometry import FrameResult, Odometry, RunResult
-from .resume import RunSetup, StateSaver, graph_log_path, load_resume_point, map_keyframes_dir
+from .loop_state import pending_keyframes, restore_loops
+from .resume import RunSetup, StateSaver, graph_log_path, load_resume_point, map_keyframes_dir, resume_dir
 from .run_outputs import (FRAMES_FILE, MAP_MESH, MAP_POINTS, RUN_JSON, TRAJECTORY_KITTI, TRAJECTORY_TUM,
                           LiveFiles)
 from .stream import StreamedFrame, read_ahead
@@ -203,7 +204,7 @@ def run_sequence(sequence: str | Path | Sequence, out_dir: str | Path, *, stereo
     _make_out_dir(out)
     n = len(seq) if max_frames is None else min(len(seq), max(int(max_frames), 0))
     job = _Job(seq, cfg, out, vo, n, StateSaver(out))
-    job.saver.start(RunSetup(str(seq.root), cfg.to_dict(), n))
+    job.saver.start(RunSetup(str(seq.root), cfg.to_dict(), n), with_loops=cfg.loops.enabled)
     (out / RUN_JSON).unlink(missing_ok=True)  # an older run's: it must not pass for this one's
     graph.start_log()
     if cfg.map.enabled:
@@ -227,20 +228,33 @@ def resume_run(out_dir: str | Path, *, progress: bool = True, observer: RunObser
     replay(graph, graph.log_path, point.state.graph_size)
     graph.start_log()
     vo = Odometry(cfg, omnivo.stereo.load(cfg.stereo, **cfg.stereo_options), seq.rig, graph=graph)
-    vo.restore(point.tracker, point.history, seq.__getitem__)
+    vo.restore(point.tracker, point.history, seq.__getitem__, point.chain)
     write_tum(out / TRAJECTORY_TUM, point.history.timestamps, vo.current_poses())
-    job = _Job(seq, cfg, out, vo, point.setup.frames, StateSaver(out), start=point.state.frame + 1,
+    saver = StateSaver(out, chain_last=point.chain[-1][0] if point.chain else -1)
+    job = _Job(seq, cfg, out, vo, point.setup.frames, saver, start=point.state.frame + 1,
                frames_size=point.state.frames_size, stage_totals=dict(point.state.stage_totals))
     (out / RUN_JSON).unlink(missing_ok=True)
     if cfg.map.enabled:
         job.mapper = TsdfMap(cfg.map, seq.rig, KeyframeStore(map_keyframes_dir(out), keep_up_to=point.state.frame))
     _attach_loops(job)
+    if job.loops is not None:
+        _restore_loops(job, point)
     return _run(job, progress, observer, evaluate, prefetch)
 
 
+def _restore_loops(job: _Job, point) -> None:
+    """The saved loop state back into ``job.loops`` (database, results, random states), and the
+    verifications that were pending at the saved frame submitted again (their keyframes' views
+    recomputed from the sequence)."""
+    frame = point.state.frame
+    job.saver.loops = restore_loops(job.loops, resume_dir(job.out), point.loops, frame)
+    for kf in pending_keyframes(job.loops, point.history.keyframes, frame):
+        keyframe = job.seq[kf.index]
+        job.loops.submit(kf, keyframe.bottom, job.vo.view_of(keyframe).stereo)
+
+
 def _attach_loops(job: _Job) -> None:
-    """Start loop closure and relocalisation with ``loops.enabled`` (a resumed run starts with an empty
-    keyframe database: loops then match keyframes added after the resume)."""
+    """Start loop closure and relocalisation with ``loops.enabled``."""
     if job.cfg.loops.enabled:
         job.loops = LoopClosure(job.cfg, job.seq.rig)
         job.vo.relocaliser = job.loops.relocalise
@@ -315,6 +329,8 @@ def _track_one(job: _Job, item: StreamedFrame, live: LiveFiles, observer: RunObs
     result = job.vo.track(item.frame, item.stereo)
     if job.loops is not None:
         result.loops += job.loops.on_frame(result, job.vo)
+    if result.loops:
+        result.corrected_trajectory = job.vo.trajectory
     result.timings.update(read=item.read_s, stereo=item.stereo_s)
     for stage in ("read", "stereo"):
         job.stage_totals[stage] = job.stage_totals.get(stage, 0.0) + result.timings[stage]
@@ -324,7 +340,7 @@ def _track_one(job: _Job, item: StreamedFrame, live: LiveFiles, observer: RunObs
         job.mapper.add(result.index, result.bottom, result.stereo)
     if observer is not None:
         observer.on_frame(result)
-    job.saver.save(result.index, job.vo, live.frames_size(), job.stage_totals)
+    job.saver.save(result.index, job.vo, live.frames_size(), job.stage_totals, job.loops)
 
 
 def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluate: bool) -> RunSummary:

@@ -33,6 +33,22 @@ class TrackerState:
     """``numpy.random.Generator.bit_generator.state`` of the alignment's RANSAC."""
     totals: dict[str, float] = field(default_factory=dict)
     """Total seconds per stage so far."""
+    lost_run: int = 0
+    """Lost frames in a row up to the last one (relocalisation starts after a few)."""
+    since_keyframe: list = field(default_factory=list)
+    """The frames since the current keyframe along the odometry: ``[index, T_kf_frame (16 numbers),
+    covariance (36)]`` each (a few, whatever the run's length)."""
+
+    @staticmethod
+    def pose_entry(index: int, T: np.ndarray, cov: np.ndarray) -> list:
+        """``[index, T (16 numbers), covariance (36)]`` (the form of ``since_keyframe`` and of the
+        saved odometry chain)."""
+        return [int(index), np.asarray(T, np.float64).reshape(-1).tolist(), np.asarray(cov, np.float64).reshape(-1).tolist()]
+
+    @staticmethod
+    def from_entry(entry: list) -> tuple[int, np.ndarray, np.ndarray]:
+        """(index, T (4, 4), covariance (6, 6)) of a :meth:`pose_entry`."""
+        return int(entry[0]), TrackerState.matrix(entry[1]), np.reshape(np.asarray(entry[2], np.float64), (6, 6))
 
     @staticmethod
     def matrix(values: list[float]) -> np.ndarray:

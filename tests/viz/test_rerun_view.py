@@ -285,6 +285,28 @@ class TestLogger:
         np.testing.assert_allclose(np.array(strips[-1][0]), optimised[[0, 2], :3, 3], atol=1e-6)
         assert "loop 2 -> keyframe 0: corrected 3.1 cm / 0.40 deg" in str(rrd.columns[rv.FRAME_LOG])
 
+    def test_a_loop_redraws_the_trajectory_on_the_corrected_poses(self, tmp_path, monkeypatch):
+        """When a loop lands, the live strip, its finished pieces, the keyframes and the loop segment
+        are drawn again on the corrected positions the frame brings."""
+        monkeypatch.setattr(rv, "TRAJECTORY_CHUNK_FRAMES", 3)
+        path = tmp_path / "corrected.rrd"
+        views = fake_views(np.random.default_rng(6), count=6)
+        corrected = np.array([[0.0, 0.0, 0.2 * i] for i in range(6)]) + [1.0, 0.0, 0.0]
+        views[5] = rv.dataclasses.replace(views[5], loops=((4, 0, 0.05, 1.0),), corrected=(np.arange(6), corrected))
+        with rv.RerunLogger(f"save:{path}", rv.RerunConfig(jpeg_quality=None)) as logger:
+            for view in views:
+                logger.log_frame(view)
+        rrd = read_rrd(path)
+        pieces = [f"{rv.TRAJECTORY_EST}/{rv.TRAJECTORY_PAST}/{n}" for n in range(2)]
+        # logged once as the odometry went (frames 3 and 5) and again on the corrected poses (frame 5)
+        assert rrd.frames[pieces[0]] == [3, 5] and rrd.frames[pieces[1]] == [5, 5]
+        joined = [np.array(rrd.last(p, "LineStrips3D:strips")[0]) for p in pieces]
+        joined.append(np.array(rrd.last(rv.TRAJECTORY_EST, "LineStrips3D:strips")[0]))
+        np.testing.assert_allclose(np.concatenate([joined[0]] + [j[1:] for j in joined[1:]]), corrected, atol=1e-6)
+        np.testing.assert_allclose(np.array(rrd.last(rv.KEYFRAMES, "Points3D:positions")), corrected[[0, 2, 4]],
+                                   atol=1e-6)
+        np.testing.assert_allclose(np.array(rrd.last(rv.LOOPS, "LineStrips3D:strips")[0]), corrected[[0, 4]], atol=1e-6)
+
     def test_missing_fields_are_skipped(self, tmp_path):
         path = tmp_path / "sparse.rrd"
         with rv.RerunLogger(f"save:{path}") as logger:
@@ -373,6 +395,18 @@ class TestFrameResultAdapter:
         np.testing.assert_allclose(view.keyframe_points, [[1.0, 0.0, 1.0], [1.0, 0.0, 4.0]])  # world frame
         near, far = np.asarray(view.keyframe_colors, dtype=int).sum(axis=1)
         assert near > far  # coloured by distance to the keyframe camera: the nearer point is lighter
+
+    def test_corrected_trajectory_taken_when_a_loop_landed(self):
+        from omnivo.vo.loops import LoopResult
+
+        result = self.make_result(np.random.default_rng(7))
+        assert rv.frame_view(result).corrected is None
+        poses = np.stack([make_pose(np.eye(3), np.array([0.0, 1.0, z])) for z in (0.0, 0.5)])
+        result.loops = [LoopResult(query=3, match=1, similarity=0.95, yaw_deg=10.0, accepted=True)]
+        result.corrected_trajectory = lambda: (np.array([1, 3]), poses)
+        indices, positions = rv.frame_view(result).corrected
+        np.testing.assert_array_equal(indices, [1, 3])
+        np.testing.assert_allclose(positions, poses[:, :3, 3])
 
     def test_logged_as_warning(self, tmp_path):
         path = tmp_path / "real.rrd"

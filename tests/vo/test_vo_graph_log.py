@@ -11,7 +11,7 @@ from omnivo.vo.config import PoseGraphConfig
 from omnivo.vo.graph_log import LoggedPoseGraph, replay
 from omnivo.vo.pose_graph import PoseGraph
 
-from test_vo_pose_graph import COV, noisy, trajectory
+from test_vo_pose_graph import COV, noisy, tracker_like, trajectory
 
 
 def fill(graph, rng, gt, start, stop):
@@ -65,6 +65,28 @@ class TestReplay:
         np.testing.assert_allclose(resumed.poses(range(12)), straight.poses(range(12)), rtol=0, atol=1e-12)
         ops = [json.loads(line)["op"] for line in path.read_text().splitlines()]
         assert ops.count("pose") == 12 and ops.count("update") == 12
+
+    def test_retired_poses_are_replayed(self, tmp_path):
+        """The retirements are in the log: the replay marginalises the same poses at the same
+        updates, and a resumed graph goes on as the uninterrupted one."""
+        cfg = PoseGraphConfig(marginalise_after_keyframes=2)
+        gt = trajectory(np.random.default_rng(5), 60)
+        straight = PoseGraph(cfg)
+        tracker_like(straight, np.random.default_rng(6), gt)
+        rng = np.random.default_rng(6)
+        first = LoggedPoseGraph(cfg, tmp_path / "g.jsonl")
+        first.start_log()
+        tracker_like(first, rng, gt, 0, 33)
+        size = first.flush()
+        first.close()
+        resumed = LoggedPoseGraph(cfg, tmp_path / "g.jsonl")
+        replay(resumed, tmp_path / "g.jsonl", size)
+        assert resumed.num_marginalised == first.num_marginalised > 0
+        resumed.start_log()
+        tracker_like(resumed, rng, gt, 33, 60)
+        resumed.close()
+        assert resumed.num_variables == straight.num_variables < 60
+        np.testing.assert_allclose(resumed.poses(range(60)), straight.poses(range(60)), rtol=0, atol=1e-12)
 
     def test_short_or_foreign_log(self, tmp_path):
         path = tmp_path / "g.jsonl"

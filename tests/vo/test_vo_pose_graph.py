@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 
 from omnivo.geometry.poses import exp_so3, invert, make_pose, relative
 from omnivo.vo.config import PoseGraphConfig
@@ -74,3 +75,73 @@ class TestPoseGraph:
         np.testing.assert_allclose(g.pose(0), T0, atol=1e-6)
         np.testing.assert_allclose(invert(g.pose(0)) @ g.pose(1), make_pose(np.eye(3), [0, 0, 1.0]), atol=1e-6)
         assert 0 in g and 2 not in g
+
+
+KF_EVERY = 5
+
+
+def tracker_like(graph, rng, gt, start=0, stop=None, loop=None):
+    """Fill ``graph`` as the tracker does: a keyframe every KF_EVERY frames; each frame an edge from
+    its keyframe and one from the previous frame; a keyframe also edges from the two keyframes before;
+    the frames between two keyframes retired at the later one.  loop: (a, b, T_a_b) added at frame b."""
+    stop = len(gt) if stop is None else stop
+    for k in range(start, stop):
+        kf = KF_EVERY * (k // KF_EVERY) if k % KF_EVERY else k - KF_EVERY
+        if k == 0:
+            graph.add_pose(0, np.eye(4), prior=True)
+        else:
+            graph.add_pose(k, graph.pose(k - 1) @ relative(gt[k - 1], gt[k]))
+            graph.add_edge(kf, k, noisy(rng, relative(gt[kf], gt[k])), COV)
+            if k - 1 != kf:
+                graph.add_edge(k - 1, k, noisy(rng, relative(gt[k - 1], gt[k])), COV)
+            if k % KF_EVERY == 0:
+                for old in (kf - KF_EVERY, kf - 2 * KF_EVERY):
+                    if old >= 0:
+                        graph.add_edge(old, k, noisy(rng, relative(gt[old], gt[k])), COV)
+                graph.retire(list(range(kf + 1, k)), kf)
+            if loop is not None and k == loop[1]:
+                graph.add_edge(loop[0], loop[1], loop[2], COV)
+        graph.update()
+
+
+class TestRetire:
+    N = 120
+
+    def graphs(self, lag, loop=None):
+        gt = trajectory(np.random.default_rng(3), self.N)
+        g = PoseGraph(PoseGraphConfig(marginalise_after_keyframes=lag))
+        tracker_like(g, np.random.default_rng(4), gt, loop=loop)
+        return gt, g
+
+    def test_no_loop_trajectory_as_with_every_frame_kept(self):
+        lag = PoseGraphConfig().marginalise_after_keyframes
+        _, kept = self.graphs(None)
+        _, bounded = self.graphs(lag)
+        assert kept.num_variables == self.N and kept.num_marginalised == 0
+        # every keyframe stays; of the others only those of the last lag + 1 retirements and the open one
+        assert bounded.num_variables == self.N // KF_EVERY + (lag + 1) * (KF_EVERY - 1) < self.N
+        assert bounded.num_marginalised == self.N - bounded.num_variables
+        a, b = kept.poses(range(self.N)), bounded.poses(range(self.N))
+        # measured 0.11 mm / 2.6e-5 against edges of σ 10 mm / 0.002 rad
+        assert np.abs(a[:, :3, 3] - b[:, :3, 3]).max() < 0.02 * SIG_T
+        assert np.abs(a[:, :3, :3] - b[:, :3, :3]).max() < 0.02 * SIG_R
+        assert all(k in bounded for k in range(self.N)) and self.N not in bounded
+        with pytest.raises(KeyError):
+            bounded.pose(self.N)
+
+    def test_retired_frames_follow_their_keyframe_after_a_loop(self):
+        loop_at = self.N - KF_EVERY
+        gt = trajectory(np.random.default_rng(3), self.N)
+        # a loop edge from keyframe 10, 0.3 m off the odometry: the whole path bends
+        T_loop = relative(gt[10], gt[loop_at]) @ make_pose(np.eye(3), [0.3, 0.0, 0.0])
+        _, kept = self.graphs(None, loop=(10, loop_at, T_loop))
+        _, bounded = self.graphs(2, loop=(10, loop_at, T_loop))
+        _, no_loop = self.graphs(2)
+        a, b, c = (g.poses(range(self.N)) for g in (kept, bounded, no_loop))
+        moved = np.linalg.norm(b[:, :3, 3] - c[:, :3, 3], axis=1)
+        k = loop_at - 3 * KF_EVERY + 1  # between two keyframes, marginalised before the loop came (lag 2)
+        assert moved[k] > 0.03  # … and yet moved with its keyframe
+        assert np.linalg.norm(a[:, :3, 3] - b[:, :3, 3], axis=1).max() < 0.1 * moved.max()
+        # a retired pose is its keyframe's times the relative pose it left with
+        kf = KF_EVERY * (k // KF_EVERY)
+        np.testing.assert_allclose(invert(b[kf]) @ b[k], invert(c[kf]) @ c[k], atol=1e-3)

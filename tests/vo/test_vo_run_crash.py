@@ -186,3 +186,59 @@ class TestBoundedMemory:
         first = counts[20]
         for later in (counts[40], counts[60]):
             assert all(b <= a + 1 for a, b in zip(first, later)), counts
+
+
+LOOP_FRAMES = 80
+INTERRUPT_AT = 63
+"""The frame a Ctrl-C stops the loop run after (its state is saved at frame 60; the keyframes of
+frames 56–60 may still have verifications pending then)."""
+
+
+class TestResumeWithLoops:
+    def test_resumed_run_closes_the_loops_of_an_uninterrupted_one(self, tmp_path_factory):
+        """Two laps (as tests/vo/test_vo_loops.py's end-to-end walk), loop closure on: a run stopped
+        in the second lap, once loops have landed, resumes with its loop database, results and random
+        states and ends with the loops and the trajectory of a run that was never stopped."""
+        from omnivo.vo.config import LoopConfig, OdometryConfig
+        from omnivo.vo.run import resume_run, run_sequence
+
+        from test_vo_loops import circle
+
+        room = BoxRoom(half_size=(3.0, 1.5, 4.0), seed=4)
+        root = write_sequence(tmp_path_factory.mktemp("laps") / "laps", room, circle(LOOP_FRAMES, 2, 0.4), 128, 256)
+        cfg = OdometryConfig(stereo="gt", loops=LoopConfig(enabled=True, skip_recent_frames=20))
+        straight_out = tmp_path_factory.mktemp("laps_straight") / "out"
+        straight = run_sequence(root, straight_out, config=cfg, build_map=False, progress=False, evaluate=False)
+
+        class CtrlC:
+            loops_before = 0
+
+            def on_start(self, sequence):
+                pass
+
+            def on_frame(self, result):
+                self.loops_before += len(result.loops)
+                if result.index == INTERRUPT_AT:
+                    raise KeyboardInterrupt
+
+            def on_finish(self, summary):
+                pass
+
+        out = tmp_path_factory.mktemp("laps_stopped") / "out"
+        stopped = CtrlC()
+        with pytest.raises(KeyboardInterrupt):
+            run_sequence(root, out, config=cfg, build_map=False, progress=False, observer=stopped)
+        state = json.loads((out / "resume" / "state.json").read_text())
+        assert state["frame"] == 60 and state["loops"]["log_size"] > 0
+        assert stopped.loops_before >= 1  # loops had landed before the stop: they must come back
+        assert len(list((out / "resume" / "loop_keyframes").iterdir())) == len(
+            [k for k in straight.run.keyframes if k <= 60])
+        resumed = resume_run(out, progress=False, evaluate=False)
+        np.testing.assert_allclose(resumed.poses, straight.poses, atol=1e-9)
+        doc, straight_doc = (json.loads((o / "run.json").read_text()) for o in (out, straight_out))
+        # loops closed after the resume against keyframes from before it: the database came back
+        assert any(lp["query"] > 60 >= lp["match"] for lp in straight_doc["loops"])
+        assert doc["loops"] == straight_doc["loops"]
+        assert doc["loop_closure"]["rejections"] == straight_doc["loop_closure"]["rejections"]
+        assert doc["loop_closure"]["keyframes_in_database"] == straight_doc["loop_closure"]["keyframes_in_database"]
+        assert not (out / "resume").exists()
