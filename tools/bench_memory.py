@@ -13,8 +13,8 @@ the previous checkpoint, and the disk used by the outputs (the spilled map keyfr
 log); at the end the peak including the map build.  The slope of the current RSS between the
 checkpoints (kB per frame) is what would grow over 36,000 frames.  The part ``graph`` measures
 the pose graph alone the same way (a chain of ``--frames`` poses with the tracker's two edges per
-frame, a keyframe every 10 frames with two more, the frames between keyframes retired, an ISAM2
-update each): the share of that slope that is GTSAM's.  Each part runs in a fresh
+frame, a keyframe every 10 frames with two more, the frames between keyframes and the old keyframes
+retired, an ISAM2 update each): the share of that slope that is GTSAM's.  Each part runs in a fresh
 process; the figures go to stdout and into ``--out`` (the parts run replace theirs, the others are
 kept).  A tool, not a test (issue "Hours and crashes").
 """
@@ -127,7 +127,8 @@ def graph_only(args) -> dict:
     """RSS of a pose graph alone at the checkpoints (in the child process): the tracker's graph of a
     chain, a keyframe every :data:`KEYFRAME_EVERY` frames (each frame an edge from its keyframe and
     one from the previous frame, a keyframe two more from the keyframes before; the frames between
-    two keyframes retired at the later one), an ISAM2 update per frame."""
+    two keyframes retired at the later one, and the keyframe that leaves the last three: loop
+    closure off), an ISAM2 update per frame."""
     import numpy as np
 
     from omnivo.geometry.poses import exp_so3, make_pose
@@ -139,7 +140,7 @@ def graph_only(args) -> dict:
     graph = PoseGraph(PoseGraphConfig())
     graph.add_pose(0, np.eye(4), prior=True)
     graph.update()
-    rows, T, keyframes = [], np.eye(4), {0: np.eye(4)}  # keyframe → its pose (the bench keeps no more)
+    rows, T, keyframes = [], np.eye(4), {0: np.eye(4)}  # the recent keyframes → their poses
     for k in range(1, args.frames):
         T = T @ step
         kf = max(keyframes)
@@ -152,6 +153,10 @@ def graph_only(args) -> dict:
                 graph.add_edge(old, k, np.linalg.inv(keyframes[old]) @ T, cov)
             graph.retire(range(kf + 1, k), kf)
             keyframes[k] = T
+            if len(keyframes) > EXTRA_EDGES + 1:  # the keyframe no edge reaches any more (loops off)
+                oldest = min(keyframes)
+                graph.retire([oldest], None)
+                del keyframes[oldest]
         graph.update()
         graph.pose(k)
         if k + 1 in args.checkpoints:

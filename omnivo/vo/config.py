@@ -224,10 +224,11 @@ class PoseGraphConfig:
     relinearize_threshold: float = 0.01
     """ISAM2 relinearisation threshold."""
     marginalise_after_keyframes: int | None = 10
-    """The frames between two keyframes leave ISAM2 this many keyframes after the later one
-    (``PoseGraph.retire``): marginalised, then kept relative to their keyframe, so the graph grows by
-    keyframes, not frames (None = keep every frame a graph variable).  Sooner changes the trajectory
-    more (300 frames of an outdoor render: after 1 keyframe up to 21 mm, 4: 4 mm, 10: 0.09 mm)."""
+    """Retired poses (``PoseGraph.retire``: the frames between two keyframes, the keyframes no edge
+    can reach any more) leave ISAM2 this many keyframes later: marginalised, then kept relative to
+    their keyframe (or where they were), so the graph stays bounded (None = keep every pose a graph
+    variable).  It changes the trajectory a little (300 frames of an outdoor render: up to 0.64 mm;
+    retiring frames only, after 1 keyframe up to 21 mm, 4: 4 mm, 10: 0.09 mm, 20: 0.6 mm)."""
 
 
 @dataclass

@@ -54,9 +54,9 @@ class LoggedPoseGraph(PoseGraph):
         self._write({"op": EDGE, "a": int(key_a), "b": int(key_b), "T": _floats(T_a_b), "cov": _floats(covariance),
                      "robust": bool(robust)})
 
-    def retire(self, keys, anchor: int) -> None:
+    def retire(self, keys, anchor: int | None) -> None:
         super().retire(keys, anchor)
-        self._write({"op": RETIRE, "keys": [int(k) for k in keys], "anchor": int(anchor)})
+        self._write({"op": RETIRE, "keys": [int(k) for k in keys], "anchor": None if anchor is None else int(anchor)})
 
     def update(self) -> None:
         self._write({"op": UPDATE})

@@ -371,6 +371,7 @@ class Odometry:
                 parent = (reloc.match, reloc.T_match_query, reloc.covariance) if reloc is not None else (kf.index, *state)
                 self._chain[frame.index] = parent
                 self.graph.retire([k for k in self._since_kf if k != kf.index], kf.index)
+                self._retire_old_keyframe()
                 self._since_kf = {}
                 state = (np.eye(4), np.zeros((6, 6)))
             self._since_kf[frame.index] = state
@@ -445,6 +446,13 @@ class Odometry:
         if kf_edge.alignment.success:
             edges.insert(0, kf_edge)
         return edges, kf_edge
+
+    def _retire_old_keyframe(self) -> None:
+        """Retire the keyframe that just left the ones a new edge can reach: the recent keyframes
+        (extra edges) and, with loop closure on, the loop database's ``capacity`` newest."""
+        keep = self.cfg.keyframes.extra_edges + 1 + (self.cfg.loops.capacity if self.cfg.loops.enabled else 0)
+        if len(self.keyframes.indices) > keep:
+            self.graph.retire([self.keyframes.indices[-keep - 1]], None)
 
     def _extra_edges(self, cur: TrackedView, T_world_cur_init: np.ndarray, timer: _Timer) -> None:
         """Align a new keyframe to the keyframes before the current one; add the edges that succeed."""

@@ -6,15 +6,17 @@ Poses are ``T_world_cam`` (4×4 numpy); an edge ``(a, b, T_a_b, covariance)`` me
 Each :meth:`PoseGraph.update` hands the new factors and values to ISAM2, whose cost does not grow
 with the length of a chain-like graph.
 
-Bounded memory: the tracker retires (:meth:`~PoseGraph.retire`) the frames between two keyframes once
-no new edge can reach them; ``marginalise_after_keyframes`` retirements later (their keyframes have
-settled) the next update marginalises them.  The ISAM2 is GTSAM's ``IncrementalFixedLagSmoother``
-with the "time" used only as a label: every pose is stamped :data:`KEEP` when it comes (never
-leaves) and a retired one 0 in the update that marginalises it (the smoother orders it first and
-re-eliminates its part of the Bayes tree, so that it is a leaf for ``ISAM2.marginalizeLeaves``; its
-information stays as a linear factor on the poses around it).  From then on a retired pose is its
-anchor keyframe's estimate times the relative pose it had just before (12 floats), so it follows
-later corrections (loops) of its keyframe.
+Bounded memory: the tracker retires (:meth:`~PoseGraph.retire`) the poses no new edge can reach: at
+a new keyframe the frames since the last one, and the keyframe that no loop can match any more
+(older than the recent keyframes and, with loop closure on, than the loop database).  The update
+``marginalise_after_keyframes`` updates-with-retirements later (the poses around them have settled)
+marginalises them.  The ISAM2 is GTSAM's ``IncrementalFixedLagSmoother`` with the "time" used only as
+a label: every pose is stamped :data:`KEEP` when it comes (never leaves) and a retired one
+:data:`LEAVE` in the update that marginalises it (the smoother orders it first and re-eliminates its
+part of the Bayes tree, so that it is a leaf for ``ISAM2.marginalizeLeaves``; its information stays as
+a linear factor on the poses around it).  From then on a retired pose is its anchor's estimate times
+the relative pose it had just before (12 floats): a frame follows later corrections (loops) of its
+keyframe; a retired keyframe (anchored to the world) stays where it was.
 """
 
 from __future__ import annotations
@@ -61,7 +63,8 @@ class RetiredPoses:
     """Poses marginalised out of ISAM2, kept relative to a pose that stays: T_world_key =
     T_world_anchor · T_anchor_key."""
 
-    anchor: int
+    anchor: int | None
+    """None: the world (the poses are kept as they were)."""
     keys: np.ndarray
     """(n,) int64, increasing."""
     T_anchor_key: np.ndarray
@@ -92,11 +95,14 @@ class PoseGraph:
         """The keys that are ISAM2 variables (the others are retired)."""
         self._stamps: dict[int, float] = {}
         """The smoother's timestamps of the next update (the new poses, the poses to marginalise)."""
-        self._waiting: deque[tuple[list[int], int]] = deque()
-        """Retired (keys, anchor), not yet marginalised, oldest first."""
+        self._retiring: list[tuple[list[int], int | None]] = []
+        """(keys, anchor) retired since the last update."""
+        self._waiting: deque[list[tuple[list[int], int | None]]] = deque()
+        """Retired (keys, anchor) not yet marginalised, one list per update that had some, oldest first."""
         self._retired: list[RetiredPoses] = []
         self._retired_first: list[int] = []
-        """The first key of each of ``_retired`` (they do not overlap, in increasing order)."""
+        """The first key of each of ``_retired``, both in this order (the keys of one are a run of
+        consecutive frames: they do not overlap)."""
         self._estimate = None
         self.num_edges = 0
         self.num_marginalised = 0
@@ -150,12 +156,13 @@ class PoseGraph:
                   np.full(ROT_DOF, self.cfg.fallback_sigma_trans_m)]
         return np.diag(s ** 2)
 
-    def retire(self, keys, anchor: int) -> None:
-        """No new edge will reach the poses ``keys`` (the frames between two keyframes): they are
-        marginalised at the ``marginalise_after_keyframes``-th later call's next update and kept
-        relative to ``anchor`` (a pose that is never retired: their keyframe)."""
+    def retire(self, keys, anchor: int | None) -> None:
+        """No new edge will reach the poses ``keys`` (the frames between two keyframes, or a keyframe
+        no loop can match any more): they are marginalised ``marginalise_after_keyframes`` updates
+        with retirements later and kept relative to ``anchor`` (a pose retired later than they are,
+        if ever: their keyframe; None = the world: kept as they are then)."""
         if self.cfg.marginalise_after_keyframes is not None and len(keys):
-            self._waiting.append(([int(k) for k in keys], int(anchor)))
+            self._retiring.append(([int(k) for k in keys], None if anchor is None else int(anchor)))
 
     def update(self) -> None:
         """Run one ISAM2 update with the factors and values added since the last one (they are
@@ -165,20 +172,28 @@ class PoseGraph:
 
         graph, values, stamps = self._graph, self._values, self._stamps
         self._graph, self._values, self._stamps, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}, None
-        lag = self.cfg.marginalise_after_keyframes
-        leaving = None
-        if lag is not None and len(self._waiting) > lag:
-            leaving = self._waiting.popleft()
-            keys, anchor = leaving
-            T_anchor_world = np.linalg.inv(self.pose(anchor))
-            rel = np.stack([(T_anchor_world @ self.pose(k))[:3] for k in keys])
+        if self._retiring:
+            self._waiting.append(self._retiring)
+            self._retiring = []
+        leaving = []
+        while self.cfg.marginalise_after_keyframes is not None and len(self._waiting) > self.cfg.marginalise_after_keyframes:
+            leaving += self._waiting.popleft()
+        kept = [self._as_retired(keys, anchor) for keys, anchor in leaving]
+        for keys, _ in leaving:
             stamps.update(dict.fromkeys(keys, LEAVE))
         self._isam.update(graph, values, stamps)
-        if leaving is not None:
-            self._live.difference_update(keys)
-            self._retired.append(RetiredPoses(anchor, np.asarray(keys, dtype=np.int64), rel))
-            self._retired_first.append(keys[0])
-            self.num_marginalised += len(keys)
+        for r in kept:
+            self._live.difference_update(r.keys.tolist())
+            i = bisect.bisect(self._retired_first, int(r.keys[0]))
+            self._retired.insert(i, r)
+            self._retired_first.insert(i, int(r.keys[0]))
+            self.num_marginalised += len(r.keys)
+
+    def _as_retired(self, keys: list[int], anchor: int | None) -> RetiredPoses:
+        """The poses ``keys`` relative to ``anchor`` as they are now."""
+        T_anchor_world = np.eye(4) if anchor is None else np.linalg.inv(self.pose(anchor))
+        rel = np.stack([(T_anchor_world @ self.pose(k))[:3] for k in keys])
+        return RetiredPoses(anchor, np.asarray(keys, dtype=np.int64), rel)
 
     def _current(self):
         if self._estimate is None:
@@ -194,7 +209,7 @@ class PoseGraph:
         r = self._retired_of(key)
         if r is None:
             raise KeyError(f"the pose graph has no pose {key}")
-        return pose_of(r.anchor) @ r.relative(key)
+        return r.relative(key) if r.anchor is None else pose_of(r.anchor) @ r.relative(key)
 
     def pose(self, key: int) -> np.ndarray:
         """Current estimate of one pose, T_world_cam (4, 4)."""

@@ -80,10 +80,11 @@ class TestPoseGraph:
 KF_EVERY = 5
 
 
-def tracker_like(graph, rng, gt, start=0, stop=None, loop=None):
+def tracker_like(graph, rng, gt, start=0, stop=None, loop=None, keep_keyframes=None):
     """Fill ``graph`` as the tracker does: a keyframe every KF_EVERY frames; each frame an edge from
     its keyframe and one from the previous frame; a keyframe also edges from the two keyframes before;
-    the frames between two keyframes retired at the later one.  loop: (a, b, T_a_b) added at frame b."""
+    the frames between two keyframes retired at the later one, and with ``keep_keyframes`` the
+    keyframe that many keyframes back too.  loop: (a, b, T_a_b) added at frame b."""
     stop = len(gt) if stop is None else stop
     for k in range(start, stop):
         kf = KF_EVERY * (k // KF_EVERY) if k % KF_EVERY else k - KF_EVERY
@@ -99,6 +100,8 @@ def tracker_like(graph, rng, gt, start=0, stop=None, loop=None):
                     if old >= 0:
                         graph.add_edge(old, k, noisy(rng, relative(gt[old], gt[k])), COV)
                 graph.retire(list(range(kf + 1, k)), kf)
+                if keep_keyframes is not None and k - keep_keyframes * KF_EVERY >= 0:
+                    graph.retire([k - keep_keyframes * KF_EVERY], None)
             if loop is not None and k == loop[1]:
                 graph.add_edge(loop[0], loop[1], loop[2], COV)
         graph.update()
@@ -107,10 +110,10 @@ def tracker_like(graph, rng, gt, start=0, stop=None, loop=None):
 class TestRetire:
     N = 120
 
-    def graphs(self, lag, loop=None):
+    def graphs(self, lag, loop=None, keep_keyframes=None):
         gt = trajectory(np.random.default_rng(3), self.N)
         g = PoseGraph(PoseGraphConfig(marginalise_after_keyframes=lag))
-        tracker_like(g, np.random.default_rng(4), gt, loop=loop)
+        tracker_like(g, np.random.default_rng(4), gt, loop=loop, keep_keyframes=keep_keyframes)
         return gt, g
 
     def test_no_loop_trajectory_as_with_every_frame_kept(self):
@@ -145,3 +148,13 @@ class TestRetire:
         # a retired pose is its keyframe's times the relative pose it left with
         kf = KF_EVERY * (k // KF_EVERY)
         np.testing.assert_allclose(invert(b[kf]) @ b[k], invert(c[kf]) @ c[k], atol=1e-3)
+
+    def test_retired_keyframes_bound_the_graph_and_stay_where_they_were(self):
+        lag = PoseGraphConfig().marginalise_after_keyframes
+        _, kept = self.graphs(None)
+        _, bounded = self.graphs(lag, keep_keyframes=3)
+        # the frames of the open segment and of the last lag retirements, 3 keyframes and lag retired ones
+        assert bounded.num_variables == (lag + 1) * (KF_EVERY - 1) + 3 + lag < self.N // 2
+        a, b = kept.poses(range(self.N)), bounded.poses(range(self.N))
+        assert np.abs(a[:, :3, 3] - b[:, :3, 3]).max() < 0.05 * SIG_T
+        assert np.abs(a[:, :3, :3] - b[:, :3, :3]).max() < 0.05 * SIG_R
