@@ -4,8 +4,9 @@ Beside ``resume/state.json`` (:mod:`omnivo.vo.resume`) a run with ``loops.enable
 
 - ``resume/loop_keyframes/``: the :class:`~omnivo.vo.loops.LoopDatabase`'s keyframes, one ``.npz``
   each (:class:`~omnivo.mapping.keyframe_store.KeyframeStore`: written whole or not at all), written
-  at each save for the keyframes added since and deleted when the database drops them, so the disk
-  holds at most ``capacity`` of them (140 kB each at 256 × 128, as in memory);
+  at each save for the keyframes added since and deleted (after the state is written) when the
+  database has dropped them, so the disk holds at most ``capacity`` of them, and the few added since
+  (140 kB each at 256 × 128, as in memory);
 - ``resume/loops.jsonl``: every gated loop result (accepted, rejected, relocalisations), appended at
   each save, at full precision;
 - in ``state.json`` (:class:`LoopState`): the size of that log, the random states of the two
@@ -111,11 +112,9 @@ class LoopStateSaver:
         """Results already in the log, per list."""
 
     def save(self, loops: LoopClosure) -> LoopState:
-        """Bring the keyframe files and the log up to date with ``loops`` → its part of the state."""
-        kept = {kf.index for kf in loops.db.keyframes}
-        for key in self.store.keys():
-            if key not in kept:
-                self.store.discard(key)
+        """Write the keyframes the database gained and the results gated since the last save → the
+        loop part of the state (the files of the keyframes it dropped go in :meth:`prune`, once the
+        state is written: a run killed in between still has every keyframe of the older state)."""
         on_disk = set(self.store.keys())
         for kf in loops.db.keyframes:
             if kf.index not in on_disk:
@@ -128,6 +127,13 @@ class LoopStateSaver:
                 self._written[kind] = len(results)
             size = log.tell()
         return LoopState(size, loops.gated_rng_state, loops.relocaliser.rng_state(), loops.verify_s)
+
+    def prune(self, loops: LoopClosure) -> None:
+        """Delete the files of the keyframes the database no longer holds."""
+        kept = {kf.index for kf in loops.db.keyframes}
+        for key in self.store.keys():
+            if key not in kept:
+                self.store.discard(key)
 
 
 def restore_loops(loops: LoopClosure, folder: Path, state: LoopState, frame: int) -> LoopStateSaver:

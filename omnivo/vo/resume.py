@@ -142,6 +142,8 @@ class StateSaver:
                            tracker=vo.state().to_json(), stage_totals=dict(stage_totals), chain_size=chain_size,
                            loops=loop_state)
         write_text_atomic(self.folder / STATE_FILE, json.dumps(asdict(state)))
+        if loops is not None:
+            self.loops.prune(loops)
 
     def remove(self) -> None:
         """Delete the saved state and the spilled map keyframes (a finished run needs neither)."""

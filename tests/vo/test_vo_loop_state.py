@@ -83,7 +83,10 @@ class TestSaver:
             loops.db.add(dataclasses.replace(kf, index=i))
         loops.accepted.append(LoopResult(5, 2, 0.95, 1.0, accepted=True, chi2=1.5))
         second = saver.save(loops)
-        assert sorted(int(p.stem) for p in (tmp_path / LOOP_KEYFRAMES_DIR).iterdir()) == [3, 4, 5]
+        files = tmp_path / LOOP_KEYFRAMES_DIR
+        assert sorted(int(p.stem) for p in files.iterdir()) == [0, 1, 3, 4, 5]  # 2 came and went between saves
+        saver.prune(loops)
+        assert sorted(int(p.stem) for p in files.iterdir()) == [3, 4, 5]
         lines = (tmp_path / LOOP_LOG).read_text().splitlines()
         assert [json.loads(x)["kind"] for x in lines] == ["rejected", "accepted"]
         assert 0 < first.log_size < second.log_size == (tmp_path / LOOP_LOG).stat().st_size
@@ -104,6 +107,9 @@ class TestSaver:
         again = closure(capacity=10)
         restore_loops(again, tmp_path, state, frame=20)
         assert [k.index for k in again.db.keyframes] == [0, 10, 20]
+        small = closure(capacity=2)   # more files than the database holds (killed before a prune)
+        restore_loops(small, tmp_path, state, frame=20)
+        assert [k.index for k in small.db.keyframes] == [10, 20]
         assert [(r.query, r.match) for r in again.accepted] == [(20, 0)] and again.rejected == []
         assert again.relocaliser.rng_state() == loops.relocaliser.rng_state() and again.verify_s == 1.25
         assert again.verifier.rng_state() == again.gated_rng_state == state.verifier_rng
