@@ -97,8 +97,10 @@ class PoseGraph:
         """The smoother's timestamps of the next update (the new poses, the poses to marginalise)."""
         self._retiring: list[tuple[list[int], int | None]] = []
         """(keys, anchor) retired since the last update."""
-        self._waiting: deque[list[tuple[list[int], int | None]]] = deque()
-        """Retired (keys, anchor) not yet marginalised, one list per update that had some, oldest first."""
+        self._round = 0
+        """Updates so far that had retirements."""
+        self._waiting: deque[tuple[int, list[int], int | None]] = deque()
+        """Retired (round, keys, anchor) not yet marginalised, oldest first."""
         self._retired: list[RetiredPoses] = []
         self._retired_first: list[int] = []
         """The first key of each of ``_retired``, both in this order (the keys of one are a run of
@@ -173,13 +175,16 @@ class PoseGraph:
         graph, values, stamps = self._graph, self._values, self._stamps
         self._graph, self._values, self._stamps, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}, None
         if self._retiring:
-            self._waiting.append(self._retiring)
+            self._round += 1
+            self._waiting.extend((self._round, keys, anchor) for keys, anchor in self._retiring)
             self._retiring = []
-        leaving = []
-        while self.cfg.marginalise_after_keyframes is not None and len(self._waiting) > self.cfg.marginalise_after_keyframes:
-            leaving += self._waiting.popleft()
-        kept = [self._as_retired(keys, anchor) for keys, anchor in leaving]
-        for keys, _ in leaving:
+        kept = []
+        lag = self.cfg.marginalise_after_keyframes
+        if self._waiting and lag is not None and self._waiting[0][0] <= self._round - lag:
+            # one group per update: the smoother's marginalisation failed ("no clique in the Bayes
+            # tree") on a rendered run when a keyframe and another keyframe's frames left together
+            _, keys, anchor = self._waiting.popleft()
+            kept.append(self._as_retired(keys, anchor))
             stamps.update(dict.fromkeys(keys, LEAVE))
         self._isam.update(graph, values, stamps)
         for r in kept:
