@@ -8,9 +8,9 @@ with the length of a chain-like graph.
 
 Bounded memory: the tracker retires (:meth:`~PoseGraph.retire`) the poses no new edge can reach: at
 a new keyframe the frames since the last one, and the keyframe that no loop can match any more
-(older than the recent keyframes and, with loop closure on, than the loop database).  The update
+(older than the recent keyframes and, with loop closure on, than the loop database).
 ``marginalise_after_keyframes`` updates-with-retirements later (the poses around them have settled)
-marginalises them.  The ISAM2 is GTSAM's ``IncrementalFixedLagSmoother`` with the "time" used only as
+an update marginalises them, one group (the keys of one ``retire``) per update.  The ISAM2 is GTSAM's ``IncrementalFixedLagSmoother`` with the "time" used only as
 a label: every pose is stamped :data:`KEEP` when it comes (never leaves) and a retired one
 :data:`LEAVE` in the update that marginalises it (the smoother orders it first and re-eliminates its
 part of the Bayes tree, so that it is a leaf for ``ISAM2.marginalizeLeaves``; its information stays as
@@ -169,7 +169,7 @@ class PoseGraph:
     def update(self) -> None:
         """Run one ISAM2 update with the factors and values added since the last one (they are
         handed over even when GTSAM raises, so a later update does not add them twice); marginalise
-        the oldest retired poses when their lag is over."""
+        the oldest group of retired poses when its lag is over."""
         import gtsam
 
         graph, values, stamps = self._graph, self._values, self._stamps
