@@ -67,7 +67,6 @@ def track_run(seq_dir: Path, config: str | None) -> dict:
     import types
 
     import cv2
-    import numpy as np
     from evo.core.trajectory import PoseTrajectory3D
 
     import omnivo.stereo
