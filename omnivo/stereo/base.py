@@ -176,6 +176,12 @@ class StereoMatcher:
         rig = check_pair(top, bottom, calib)
         return self.match(top, bottom, rig, self.tables(rig))
 
+    def clone(self) -> StereoMatcher:
+        """A new matcher of this backend and config with its own caches: the lookup tables (OpenCV
+        matcher objects among them) are not safe to share between threads, so each thread that
+        matches at the same time as another uses its own clone (``omnivo run``'s stereo workers)."""
+        return type(self)(self.config)
+
     def tables(self, rig: RigGeometry):
         """The cached lookup tables of ``rig`` (built on first use)."""
         if rig in self._tables:

@@ -250,6 +250,22 @@ class ResolutionConfig:
 
 
 @dataclass
+class PipelineConfig:
+    """How ``omnivo run`` spreads a frame's work over threads (:mod:`omnivo.vo.stream`); the outputs
+    do not depend on it."""
+
+    stereo_workers: int = 2
+    """Frames whose stereo is computed at once, each in its own thread with its own backend instance,
+    while the tracker works on the current frame (for a backend that overlaps tracking; one that
+    keeps every core busy itself runs in the tracker's thread).  Two keep both cores of a 2-core
+    machine busy: the stereo of a frame costs more than its tracking at 1024×512 and above."""
+
+    def __post_init__(self):
+        if self.stereo_workers < 1:
+            raise ConfigError("pipeline.stereo_workers: must be ≥ 1")
+
+
+@dataclass
 class LoopConfig:
     """Loop closure and relocalisation (:mod:`omnivo.vo.loops`): place recognition over keyframes,
     verification by the 3D–3D alignment and the photometric refinement, a χ² gate against the
@@ -317,6 +333,8 @@ class OdometryConfig:
     resolution: ResolutionConfig = field(default_factory=ResolutionConfig)
     """The widths the stereo and the tracker work at (:class:`ResolutionConfig`; default: the images')."""
     loops: LoopConfig = field(default_factory=LoopConfig)
+    pipeline: PipelineConfig = field(default_factory=PipelineConfig)
+    """The threads of ``omnivo run`` (:class:`PipelineConfig`)."""
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

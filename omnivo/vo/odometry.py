@@ -15,12 +15,14 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from enum import StrEnum
+from functools import partial
+from typing import Any, Callable
 
 import numpy as np
 
 from omnivo.geometry.poses import adjoint, invert
 from omnivo.geometry.rig import Rig
-from omnivo.stereo import StereoResult
+from omnivo.stereo import StereoMatcher, StereoResult
 from omnivo.stereo.resolution import downscale, downscale_factor, downscale_mask, downscale_result, downscaled_size
 from omnivo.stereo.rig_stereo import frame_stereo
 
@@ -230,10 +232,17 @@ class Odometry:
         full = None if factor == 1 else stereo
         return TrackedView(frame.index, view, track_stereo, lifted, photo, full_stereo=full), top, bottom
 
-    def stereo_of(self, frame) -> StereoResult:
+    def stereo_of(self, frame, matcher: StereoMatcher | None = None) -> StereoResult:
         """The stereo result of a frame with this tracker's backend (to compute it ahead, e.g. in a
-        worker thread, and pass it to :meth:`track`)."""
-        return frame_stereo(self.stereo, frame, self.rig, self.cfg.resolution.stereo_max_width)
+        worker thread, and pass it to :meth:`track`); ``matcher``: a clone of the backend to use instead."""
+        return frame_stereo(self.stereo if matcher is None else matcher, frame, self.rig,
+                            self.cfg.resolution.stereo_max_width)
+
+    def stereo_functions(self, count: int) -> list[Callable[[Any], StereoResult]]:
+        """``count`` functions computing :meth:`stereo_of`, each with its own backend instance (this
+        tracker's, then clones: a backend's caches are not safe to share), so that they may run in
+        ``count`` threads at once; the backends have no state across frames, so results are identical."""
+        return [self.stereo_of] + [partial(self.stereo_of, matcher=self.stereo.clone()) for _ in range(count - 1)]
 
     def _lift(self, rays, stereo: StereoResult):
         return lift(rays, stereo.depth, stereo.uncertainty, self.rig, self.cfg.lifting)

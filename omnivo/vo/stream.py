@@ -1,14 +1,19 @@
 """The read-ahead that feeds the tracking loop: a generator of read frames with their stereo.
 
 ``for item in read_ahead(seq, n, vo.stereo_of): vo.track(item.frame, item.stereo)`` (DPVO's
-``stream.py`` feeding its main loop is the model).  With ``prefetch`` a reader thread reads
-:data:`READ_AHEAD` frames ahead and, with ``overlap``, a stereo thread computes the next frame's
-stereo while the consumer tracks the current one (three stages in a pipeline; image decoding and
-OpenCV release the GIL, so both cores work).  Without ``overlap`` (a backend that keeps every core
-busy itself) the stereo is computed in the consumer's thread, between the reads.  Close the
-generator (``contextlib.closing``) so that its threads finish when the consumer stops early.
+``stream.py`` feeding its main loop is the model).  With ``prefetch`` a reader thread reads ahead
+and, with ``overlap``, stereo threads compute the next frames' stereo while the consumer tracks the
+current one (three stages in a pipeline; image decoding and OpenCV release the GIL, so both cores
+work).  Given several stereo functions (``vo.stereo_functions(k)``: each with its own backend
+instance), k stereo threads compute the next k frames at once, frame i with function i mod k, and
+the frames still come in order: at 1024×512 a frame's stereo costs about twice its tracking, so
+one stereo thread alone left a core half idle.  The reader stays :data:`READ_AHEAD` frames ahead of
+the stereo threads, so at most k + 1 + :data:`READ_AHEAD` frames are alive.  Without ``overlap``
+(a backend that keeps every core busy itself) the stereo is computed in the consumer's thread,
+between the reads.  Close the generator (``contextlib.closing``) so that its threads finish when
+the consumer stops early.
 
-While the stereo thread overlaps the tracker, OpenCV's own parallel loops run single-threaded
+While the stereo threads overlap the tracker, OpenCV's own parallel loops run single-threaded
 (:data:`PIPELINE_OPENCV_THREADS`; restored when the generator finishes): the pipeline's threads
 already keep the cores busy, and a parallel loop waits for its slowest worker, so on a busy machine
 they only stretched the frame (512×256 on 2 loaded cores: the same CPU time per frame, 175–217
@@ -21,6 +26,7 @@ the worker goes where the read-ahead lives, not inside ``Odometry``).
 from __future__ import annotations
 
 import time
+from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -30,8 +36,13 @@ import cv2
 
 from omnivo.stereo import StereoResult
 
-READ_AHEAD = 2
-"""Frames read ahead by the reader thread while the stereo thread and the tracker work."""
+READ_AHEAD = 1
+"""Frames read by the reader thread beyond those whose stereo is being computed (so that a stereo
+thread's next frame is ready when it is free)."""
+
+READER_THREAD_NAME = "omnivo-read"
+STEREO_THREAD_NAME = "omnivo-stereo"
+"""Name prefixes of the read-ahead's threads (to tell them apart, e.g. in a profiler)."""
 
 PIPELINE_OPENCV_THREADS = 1
 """OpenCV's thread count while the stereo thread overlaps the tracker (see the module docstring)."""
@@ -79,30 +90,49 @@ def _stereo_of_read(stereo_of: Callable, read_future: Future) -> StreamedFrame:
     return _stereo(stereo_of, *read_future.result())
 
 
-def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult], *, prefetch: bool = True,
-               overlap: bool = True) -> Iterator[StreamedFrame]:
-    """Frames 0 … n−1 of ``seq`` in order, read and with ``stereo_of(frame)`` computed.
+def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult] | Sequence[Callable[[Any], StereoResult]], *,
+               prefetch: bool = True, overlap: bool = True) -> Iterator[StreamedFrame]:
+    """Frames 0 … n−1 of ``seq`` in order, read and with their stereo computed.
 
-    prefetch: read ahead in a worker thread (else everything happens in the consumer's thread);
-    overlap: with prefetch, also compute the next frame's stereo in a worker thread.
+    stereo_of: a function ``stereo_of(frame) → StereoResult``, or k of them, not safe to call at the
+    same time (one backend instance each): with ``overlap`` each gets its own stereo thread (frame i
+    goes to function i mod k), else only the first is used; prefetch: read ahead in a worker thread
+    (else everything happens in the consumer's thread); overlap: with prefetch, also compute the next
+    frames' stereo in worker threads.
     """
+    functions = list(stereo_of) if isinstance(stereo_of, Sequence) else [stereo_of]
     if not prefetch:
         for i in range(n):
-            yield _stereo(stereo_of, *_read(seq[i]))
+            yield _stereo(functions[0], *_read(seq[i]))
         return
-    with ThreadPoolExecutor(max_workers=1) as readers, ThreadPoolExecutor(max_workers=1) as pool, \
+    workers = len(functions) if overlap else 0
+    ahead = workers + READ_AHEAD  # frames read (or being read) beyond the consumer's
+    reads: dict[int, Future] = {}
+    stereo: dict[int, Future] = {}
+
+    def start_stereo(j: int) -> None:
+        if j < n:
+            stereo[j] = pool.submit(_stereo_of_read, functions[j % workers], reads.pop(j))
+
+    with ThreadPoolExecutor(1, READER_THREAD_NAME) as readers, \
+            ThreadPoolExecutor(max(workers, 1), STEREO_THREAD_NAME) as pool, \
             _opencv_threads(PIPELINE_OPENCV_THREADS if overlap else cv2.getNumThreads()):
-        reads = {j: readers.submit(_read, seq[j]) for j in range(min(READ_AHEAD, n))}
-        ahead = pool.submit(_stereo_of_read, stereo_of, reads.pop(0)) if overlap and n else None
-        for i in range(n):
-            if i + READ_AHEAD < n:
-                reads[i + READ_AHEAD] = readers.submit(_read, seq[i + READ_AHEAD])
-            if overlap:
-                item = ahead.result()
-                ahead = pool.submit(_stereo_of_read, stereo_of, reads.pop(i + 1)) if i + 1 < n else None
-            else:
-                item = _stereo(stereo_of, *reads.pop(i).result())
-            yield item
+        try:
+            reads.update((j, readers.submit(_read, seq[j])) for j in range(min(ahead, n)))
+            for j in range(workers):
+                start_stereo(j)
+            for i in range(n):
+                if i + ahead < n:
+                    reads[i + ahead] = readers.submit(_read, seq[i + ahead])
+                if overlap:
+                    item = stereo.pop(i).result()
+                    start_stereo(i + workers)  # its function (i + workers) mod k was frame i's
+                else:
+                    item = _stereo(functions[0], *reads.pop(i).result())
+                yield item
+        finally:  # closed early, or an error: drop the work not started (the running jobs finish)
+            for future in (*reads.values(), *stereo.values()):
+                future.cancel()
 
 
 class BackgroundWorker:

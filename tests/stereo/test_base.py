@@ -159,6 +159,20 @@ class TestContract:
         # and close to the truth in px on most pixels
         assert np.median(np.abs(r.disparity - gt)[r.valid]) < CONTRACT_MEDIAN_ERROR_PX.get(name, 0.5)
 
+    def test_a_clone_matches_bit_for_bit_in_another_thread_with_its_own_tables(self, name, room_pair):
+        from concurrent.futures import ThreadPoolExecutor
+
+        top, bottom, _, _, calib = room_pair
+        m = stereo.load(name)
+        twin = m.clone()
+        assert type(twin) is type(m) and twin.config == m.config and twin is not m
+        with ThreadPoolExecutor(2) as pool:  # both at once: no shared cache between them
+            a, b = pool.map(lambda matcher: matcher(top, bottom, calib), (m, twin))
+        assert m._tables and twin._tables and twin._tables.keys() == m._tables.keys()
+        assert all(m._tables[k] is not twin._tables[k] for k in m._tables)
+        for field in ("disparity", "depth", "uncertainty", "valid"):
+            np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=field)
+
     def test_tables_cached_per_geometry(self, name, room_pair):
         top, bottom, _, _, calib = room_pair
         m = stereo.load(name)

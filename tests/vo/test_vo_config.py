@@ -64,3 +64,24 @@ class TestLoadConfig:
         cfg = OdometryConfig()
         cfg.keyframes.extra_edges = 5
         assert from_dict(OdometryConfig, cfg.to_dict()) == cfg
+
+
+class TestPipelineConfig:
+    def test_two_stereo_workers_by_default(self):
+        assert load_config().pipeline.stereo_workers == 2
+
+    def test_set_from_yaml(self, tmp_path):
+        p = tmp_path / "vo.yaml"
+        p.write_text("pipeline:\n  stereo_workers: 1\n")
+        assert load_config(p).pipeline.stereo_workers == 1
+
+    @pytest.mark.parametrize("text, match", [
+        ("pipeline:\n  stereo_workers: 0\n", "pipeline.stereo_workers: must be ≥ 1"),
+        ("pipeline:\n  stereo_workers: 1.5\n", "stereo_workers"),
+        ("pipeline:\n  workers: 2\n", "unknown key 'workers'"),
+    ])
+    def test_invalid_values_and_unknown_keys_are_errors(self, tmp_path, text, match):
+        p = tmp_path / "bad.yaml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_config(p)

@@ -130,10 +130,11 @@ class TestPrefetch:
     def test_same_trajectory_with_and_without_the_worker_threads(self, seq, tmp_path, frames, overlap,
                                                                    monkeypatch):
         from omnivo.stereo.gt_depth import GroundTruthDepth
+        from omnivo.vo.config import load_config
         from omnivo.vo.run import run_sequence
         from omnivo.vo.stream import READ_AHEAD
 
-        assert READ_AHEAD >= 2
+        assert READ_AHEAD + load_config().pipeline.stereo_workers >= 2
         monkeypatch.setattr(GroundTruthDepth, "overlaps_tracking", overlap)
         a = run_sequence(seq, tmp_path / "a", stereo="gt", build_map=False, progress=False, prefetch=True,
                          max_frames=frames, evaluate=False)
@@ -143,6 +144,35 @@ class TestPrefetch:
         assert a.metrics is None and len(a.poses) == frames
         assert [r["index"] for r in map(json.loads, (tmp_path / "a" / "frames.jsonl").read_text().splitlines())] \
             == list(range(frames))
+
+
+    def test_same_sgbm_trajectory_and_depth_with_one_and_two_stereo_workers(self, seq, tmp_path):
+        """The default backend in two threads, each with its own matcher: outputs identical bit for bit."""
+        from omnivo.vo.config import load_config
+        from omnivo.vo.run import run_sequence
+
+        class Depths:
+            def __init__(self):
+                self.depths = []
+
+            def on_start(self, sequence):
+                pass
+
+            def on_frame(self, result):
+                self.depths.append(result.stereo.depth)
+
+            def on_finish(self, summary):
+                pass
+
+        runs, seen = {}, {}
+        for workers in (1, 2):
+            cfg = load_config(overrides={"pipeline": {"stereo_workers": workers}})
+            seen[workers] = Depths()
+            runs[workers] = run_sequence(seq, tmp_path / str(workers), config=cfg, build_map=False, progress=False,
+                                         max_frames=6, evaluate=False, observer=seen[workers])
+        np.testing.assert_array_equal(runs[1].poses, runs[2].poses)
+        a, b = seen[1].depths, seen[2].depths
+        assert len(a) == len(b) == 6 and all(np.array_equal(x, y) for x, y in zip(a, b))
 
 
 class TestObserver:
