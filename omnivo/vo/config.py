@@ -249,20 +249,36 @@ class ResolutionConfig:
                 raise ConfigError(f"resolution.{key}: must be ≥ 0 (0 = the images' own width)")
 
 
+PARALLEL_STEREO_MIN_WIDTH = 1024
+"""Images at least this wide get :data:`PARALLEL_STEREO_WORKERS` stereo workers by default: there a
+frame's stereo costs about twice its tracking, so one stereo thread left a core half idle (1024×512,
+loaded 2-core machine: 159 → 124 ms per frame, outputs identical); at 512×256 the two cost about the
+same and a second stereo thread only added CPU time (+5 %, the frame time 3 % longer)."""
+
+PARALLEL_STEREO_WORKERS = 2
+"""Stereo workers of the automatic choice for wide images (one per core of a 2-core machine)."""
+
+
 @dataclass
 class PipelineConfig:
     """How ``omnivo run`` spreads a frame's work over threads (:mod:`omnivo.vo.stream`); the outputs
     do not depend on it."""
 
-    stereo_workers: int = 2
+    stereo_workers: int = 0
     """Frames whose stereo is computed at once, each in its own thread with its own backend instance,
     while the tracker works on the current frame (for a backend that overlaps tracking; one that
-    keeps every core busy itself runs in the tracker's thread).  Two keep both cores of a 2-core
-    machine busy: the stereo of a frame costs more than its tracking at 1024×512 and above."""
+    keeps every core busy itself runs in the tracker's thread).  0 = automatic:
+    :data:`PARALLEL_STEREO_WORKERS` for images :data:`PARALLEL_STEREO_MIN_WIDTH` px wide or wider, else 1."""
 
     def __post_init__(self):
-        if self.stereo_workers < 1:
-            raise ConfigError("pipeline.stereo_workers: must be ≥ 1")
+        if self.stereo_workers < 0:
+            raise ConfigError("pipeline.stereo_workers: must be ≥ 0 (0 = automatic)")
+
+    def workers(self, width: int) -> int:
+        """The stereo workers for images ``width`` px wide."""
+        if self.stereo_workers:
+            return self.stereo_workers
+        return PARALLEL_STEREO_WORKERS if width >= PARALLEL_STEREO_MIN_WIDTH else 1
 
 
 @dataclass

@@ -287,14 +287,14 @@ def _track_all(job: _Job, progress: bool, prefetch: bool, observer: RunObserver 
     """Track frames ``job.start`` … ``job.frames`` − 1 → the exception that stopped it (None: all done).
 
     The stereo of the frames comes from :func:`~omnivo.vo.stream.read_ahead`, in
-    ``pipeline.stereo_workers`` threads; a backend with ``overlaps_tracking`` False (it keeps every
+    ``pipeline.stereo_workers`` threads (:meth:`~omnivo.vo.config.PipelineConfig.workers`); a backend with ``overlaps_tracking`` False (it keeps every
     core busy itself) computes it in this thread.
     """
     from tqdm import tqdm
 
     overlap = prefetch and getattr(job.vo.stereo, "overlaps_tracking", True)
     count = max(job.frames - job.start, 0)
-    stereo_of = job.vo.stereo_functions(job.vo.cfg.pipeline.stereo_workers if overlap else 1)
+    stereo_of = job.vo.stereo_functions(job.vo.cfg.pipeline.workers(job.vo.rig.width) if overlap else 1)
     frames = read_ahead(_From(job.seq, job.start), count, stereo_of, prefetch=prefetch, overlap=overlap)
     with LiveFiles(job.out, job.frames_size) as live:
         try:

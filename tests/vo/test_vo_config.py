@@ -67,16 +67,19 @@ class TestLoadConfig:
 
 
 class TestPipelineConfig:
-    def test_two_stereo_workers_by_default(self):
-        assert load_config().pipeline.stereo_workers == 2
+    def test_automatic_by_default_two_stereo_workers_from_1024_px_wide(self):
+        pipeline = load_config().pipeline
+        assert pipeline.stereo_workers == 0
+        assert [pipeline.workers(w) for w in (256, 512, 1023, 1024, 2048)] == [1, 1, 1, 2, 2]
 
-    def test_set_from_yaml(self, tmp_path):
+    def test_set_from_yaml_wins_at_every_width(self, tmp_path):
         p = tmp_path / "vo.yaml"
-        p.write_text("pipeline:\n  stereo_workers: 1\n")
-        assert load_config(p).pipeline.stereo_workers == 1
+        p.write_text("pipeline:\n  stereo_workers: 3\n")
+        pipeline = load_config(p).pipeline
+        assert pipeline.stereo_workers == 3 and pipeline.workers(512) == pipeline.workers(2048) == 3
 
     @pytest.mark.parametrize("text, match", [
-        ("pipeline:\n  stereo_workers: 0\n", "pipeline.stereo_workers: must be ≥ 1"),
+        ("pipeline:\n  stereo_workers: -1\n", "pipeline.stereo_workers: must be ≥ 0"),
         ("pipeline:\n  stereo_workers: 1.5\n", "stereo_workers"),
         ("pipeline:\n  workers: 2\n", "unknown key 'workers'"),
     ])

@@ -134,7 +134,7 @@ class TestPrefetch:
         from omnivo.vo.run import run_sequence
         from omnivo.vo.stream import READ_AHEAD
 
-        assert READ_AHEAD + load_config().pipeline.stereo_workers >= 2
+        assert READ_AHEAD + load_config().pipeline.workers(256) >= 2  # the frames read ahead of the consumer
         monkeypatch.setattr(GroundTruthDepth, "overlaps_tracking", overlap)
         a = run_sequence(seq, tmp_path / "a", stereo="gt", build_map=False, progress=False, prefetch=True,
                          max_frames=frames, evaluate=False)
