@@ -287,8 +287,8 @@ def _track_all(job: _Job, progress: bool, prefetch: bool, observer: RunObserver 
     """Track frames ``job.start`` … ``job.frames`` − 1 → the exception that stopped it (None: all done).
 
     The stereo of the frames comes from :func:`~omnivo.vo.stream.read_ahead`, in
-    ``pipeline.stereo_workers`` threads (:meth:`~omnivo.vo.config.PipelineConfig.workers`); a backend with ``overlaps_tracking`` False (it keeps every
-    core busy itself) computes it in this thread.
+    ``pipeline.stereo_workers`` threads (:meth:`~omnivo.vo.config.PipelineConfig.workers`); a backend
+    with ``overlaps_tracking`` False (it keeps every core busy itself) computes it in this thread.
     """
     from tqdm import tqdm
 

@@ -45,7 +45,7 @@ STEREO_THREAD_NAME = "omnivo-stereo"
 """Name prefixes of the read-ahead's threads (to tell them apart, e.g. in a profiler)."""
 
 PIPELINE_OPENCV_THREADS = 1
-"""OpenCV's thread count while the stereo thread overlaps the tracker (see the module docstring)."""
+"""OpenCV's thread count while the stereo threads overlap the tracker (see the module docstring)."""
 
 
 @contextmanager
@@ -106,7 +106,8 @@ def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult] | Sequence[
             yield _stereo(functions[0], *_read(seq[i]))
         return
     workers = len(functions) if overlap else 0
-    ahead = workers + READ_AHEAD  # frames read (or being read) beyond the consumer's
+    ahead = max(workers, 1) + READ_AHEAD  # frames read (or being read) beyond the consumer's (who computes
+    # the stereo itself without overlap)
     reads: dict[int, Future] = {}
     stereo: dict[int, Future] = {}
 
