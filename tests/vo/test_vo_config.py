@@ -64,3 +64,27 @@ class TestLoadConfig:
         cfg = OdometryConfig()
         cfg.keyframes.extra_edges = 5
         assert from_dict(OdometryConfig, cfg.to_dict()) == cfg
+
+
+class TestPipelineConfig:
+    def test_automatic_by_default_two_stereo_workers_from_1024_px_wide(self):
+        pipeline = load_config().pipeline
+        assert pipeline.stereo_workers == 0
+        assert [pipeline.workers(w) for w in (256, 512, 1023, 1024, 2048)] == [1, 1, 1, 2, 2]
+
+    def test_set_from_yaml_wins_at_every_width(self, tmp_path):
+        p = tmp_path / "vo.yaml"
+        p.write_text("pipeline:\n  stereo_workers: 3\n")
+        pipeline = load_config(p).pipeline
+        assert pipeline.stereo_workers == 3 and pipeline.workers(512) == pipeline.workers(2048) == 3
+
+    @pytest.mark.parametrize("text, match", [
+        ("pipeline:\n  stereo_workers: -1\n", "pipeline.stereo_workers: must be ≥ 0"),
+        ("pipeline:\n  stereo_workers: 1.5\n", "stereo_workers"),
+        ("pipeline:\n  workers: 2\n", "unknown key 'workers'"),
+    ])
+    def test_invalid_values_and_unknown_keys_are_errors(self, tmp_path, text, match):
+        p = tmp_path / "bad.yaml"
+        p.write_text(text)
+        with pytest.raises(ConfigError, match=match):
+            load_config(p)
