@@ -6,6 +6,7 @@ The bundled default is :data:`DEFAULT_CHECKPOINT` (trained by the recipe in
 
 from __future__ import annotations
 
+import threading
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -100,8 +101,13 @@ class _AtSize(torch.nn.Module):
         return self.model(x, self.size)
 
 
+_TRACE_LOCK = threading.Lock()
+"""One trace at a time: ``torch.jit.trace`` names the traced classes from process-wide state, so two
+threads tracing at once (two stereo workers, each with its own matcher) fail its check."""
+
+
 def _freeze(model: RefineNet, x: torch.Tensor, size: tuple[int, int]) -> torch.jit.ScriptModule:
-    with torch.no_grad():
+    with _TRACE_LOCK, torch.no_grad():
         traced = torch.jit.trace(_AtSize(model, size).eval(), torch.zeros_like(x))
         return torch.jit.optimize_for_inference(torch.jit.freeze(traced))
 
