@@ -3,7 +3,8 @@
 ``write_text_atomic(path, text)`` writes ``path.tmp`` and renames it over ``path`` (``os.replace``):
 a reader, or a run killed half-way, sees the old file or the new one, never a part of the new one.
 ``truncate(path, size)`` cuts an append-only file back to ``size`` bytes (what a resumed run does
-to the lines written after its last saved state).
+to the lines written after its last saved state); :func:`read_cut_log` does that to a JSON-lines log
+and reads back what is left.
 A whole folder is written the same way: :func:`fresh_staging` makes ``.<name>.partial`` beside the
 target, :func:`move_into_place` renames it to the target at the end (replacing an old one only
 then), :func:`discard_staging` removes it after an error: an interrupted writer never leaves a
@@ -12,9 +13,13 @@ folder that looks complete.
 
 from __future__ import annotations
 
+import json
 import os
 import shutil
 from pathlib import Path
+from typing import Any, Callable
+
+from omnivo.errors import InputError
 
 TMP_SUFFIX = ".tmp"
 """Suffix of the temporary file beside the target (same folder: the rename stays on one disk)."""
@@ -77,3 +82,26 @@ def truncate(path: str | Path, size: int) -> None:
     """Cut ``path`` back to its first ``size`` bytes (a missing file is created empty)."""
     with open(path, "ab") as f:
         f.truncate(int(size))
+
+
+LOG_RECORD_ERRORS = (ValueError, KeyError, TypeError, AttributeError)
+"""What a record parser raises on a line that is not one of its records."""
+
+
+def read_cut_log(path: str | Path, size: int, parse: Callable[[Any], Any], log: str, record: str) -> list:
+    """The records of the first ``size`` bytes of the JSON-lines log ``path``, the file cut there
+    (:func:`truncate`): ``parse(json.loads(line))`` of each line.  InputError naming the file when it
+    is missing or shorter than ``size`` ("the {log} log is missing …"), or naming the line when it is
+    not a {record}."""
+    path = Path(path)
+    if not path.is_file() or path.stat().st_size < size:
+        raise InputError(f"{path}: the {log} log is missing or shorter than the saved state ({size} bytes)")
+    truncate(path, size)
+    records = []
+    with open(path, encoding="utf-8") as f:
+        for number, line in enumerate(f, start=1):
+            try:
+                records.append(parse(json.loads(line)))
+            except LOG_RECORD_ERRORS as exc:
+                raise InputError(f"{path}: line {number}: not a {record} ({exc})") from None
+    return records

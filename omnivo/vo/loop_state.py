@@ -27,8 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omnivo.errors import InputError
-from omnivo.io.files import truncate
+from omnivo.io.files import read_cut_log
 from omnivo.mapping.keyframe_store import KeyframeStore
 
 from .lifting import LiftedPoints
@@ -140,17 +139,8 @@ def restore_loops(loops: LoopClosure, folder: Path, state: LoopState, frame: int
     """Give a new :class:`LoopClosure` the state saved in ``folder`` after ``frame`` (the database,
     the results, the random states) → the saver that goes on writing it.  The verifications still
     pending are resubmitted by the caller (:func:`pending_keyframes`)."""
-    path = Path(folder) / LOOP_LOG
-    if not path.is_file() or path.stat().st_size < state.log_size:
-        raise InputError(f"{path}: the loop log is missing or shorter than the saved state ({state.log_size} bytes)")
-    truncate(path, state.log_size)
-    with open(path, encoding="utf-8") as f:
-        for number, line in enumerate(f, start=1):
-            try:
-                kind, r = result_of(json.loads(line))
-                getattr(loops, kind).append(r)
-            except (ValueError, KeyError, TypeError, AttributeError) as exc:
-                raise InputError(f"{path}: line {number}: not a loop log line ({exc})") from None
+    for kind, r in read_cut_log(Path(folder) / LOOP_LOG, state.log_size, result_of, "loop", "loop log line"):
+        getattr(loops, kind).append(r)
     saver = LoopStateSaver(folder, keep_up_to=frame, written={kind: len(getattr(loops, kind)) for kind in KINDS})
     for _, arrays in saver.store.items():
         loops.db.add(keyframe_of(arrays))

@@ -28,7 +28,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 
 from omnivo.errors import InputError
-from omnivo.io.files import truncate, write_text_atomic
+from omnivo.io.files import read_cut_log, write_text_atomic
 
 from .loop_state import LoopState, LoopStateSaver
 from .run_outputs import FRAMES_FILE
@@ -202,15 +202,9 @@ def read_chain(path: Path, size: int) -> list:
     the file when it is shorter or a line is not a link)."""
     if size == 0:
         return []
-    if not path.is_file() or path.stat().st_size < size:
-        raise InputError(f"{path}: the chain log is missing or shorter than the saved state ({size} bytes)")
-    truncate(path, size)
-    links = []
-    with open(path, encoding="utf-8") as f:
-        for number, line in enumerate(f, start=1):
-            try:
-                key, parent, T, cov = json.loads(line)
-                links.append([int(key), int(parent), list(T), list(cov)])
-            except (ValueError, TypeError) as exc:
-                raise InputError(f"{path}: line {number}: not a chain link ({exc})") from None
-    return links
+    return read_cut_log(path, size, _chain_link, "chain", "chain link")
+
+
+def _chain_link(record) -> list:
+    key, parent, T, cov = record
+    return [int(key), int(parent), list(T), list(cov)]

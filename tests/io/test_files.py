@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from omnivo.io import files
-from omnivo.io.files import temporary_path, truncate, write_bytes_atomic, write_text_atomic
+from omnivo.errors import InputError
+from omnivo.io.files import read_cut_log, temporary_path, truncate, write_bytes_atomic, write_text_atomic
 from omnivo.io.trajectory import read_tum, write_kitti, write_tum
 
 
@@ -49,6 +50,31 @@ class TestTruncate:
     def test_missing_file_created_empty(self, tmp_path):
         truncate(tmp_path / "none", 0)
         assert (tmp_path / "none").read_bytes() == b""
+
+
+class TestReadCutLog:
+    def test_reads_the_records_up_to_the_size_and_cuts_the_rest(self, tmp_path):
+        path = tmp_path / "log.jsonl"
+        kept = '[1, 2]\n[3, 4]\n'
+        path.write_text(kept + '[5, 6]\n{"half": ')  # a line after the saved state, and a torn one
+        records = read_cut_log(path, len(kept), lambda r: sum(r), "test", "test record")
+        assert records == [3, 7]
+        assert path.read_text() == kept
+
+    def test_a_missing_or_short_log_is_named(self, tmp_path):
+        with pytest.raises(InputError, match=r"missing\.jsonl: the chain log is missing or shorter .*\(4 bytes\)"):
+            read_cut_log(tmp_path / "missing.jsonl", 4, list, "chain", "chain link")
+        (tmp_path / "short.jsonl").write_text("[1]")
+        with pytest.raises(InputError, match=r"short\.jsonl: the chain log is missing or shorter"):
+            read_cut_log(tmp_path / "short.jsonl", 10, list, "chain", "chain link")
+
+    def test_a_line_that_is_not_a_record_is_named(self, tmp_path):
+        path = tmp_path / "log.jsonl"
+        path.write_text('{"kind": "accepted"}\nnot json\n')
+        with pytest.raises(InputError, match=r"log\.jsonl: line 2: not a loop log line"):
+            read_cut_log(path, path.stat().st_size, dict, "loop", "loop log line")
+        with pytest.raises(InputError, match=r"line 1: not a loop log line"):  # the parser's own error
+            read_cut_log(path, len('{"kind": "accepted"}\n'), lambda r: r["query"], "loop", "loop log line")
 
 
 class TestTrajectoryWritersAreAtomic:
