@@ -44,6 +44,18 @@ def _normalise(rays: np.ndarray) -> np.ndarray:
     return rays / np.linalg.norm(rays, axis=-1, keepdims=True)
 
 
+def _to_pixels(lens: "LensModel", mx: np.ndarray, my: np.ndarray) -> np.ndarray:
+    """Normalised image-plane coordinates mx, my (*) of a lens → pixels (*, 2): (fx·mx + cx, fy·my + cy)."""
+    return np.stack([lens.fx * mx + lens.cx, lens.fy * my + lens.cy], axis=-1)
+
+
+def _to_plane(lens: "LensModel", pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Pixels (*, 2) → the lens's normalised image-plane coordinates (mx, my), (*) each (the inverse
+    of :func:`_to_pixels`)."""
+    pixels = np.asarray(pixels, dtype=np.float64)
+    return (pixels[..., 0] - lens.cx) / lens.fx, (pixels[..., 1] - lens.cy) / lens.fy
+
+
 @dataclass(frozen=True)
 class KannalaBrandt:
     """Kannala-Brandt / equidistant fisheye: focal lengths fx, fy and principal point cx, cy
@@ -81,15 +93,12 @@ class KannalaBrandt:
         r = np.hypot(x, y)
         theta = np.arctan2(r, rays[..., 2])
         scale = np.where(r > 0, self.distort(theta) / np.where(r > 0, r, 1.0), 0.0)
-        pixels = np.stack([self.fx * scale * x + self.cx, self.fy * scale * y + self.cy], axis=-1)
-        return pixels, theta <= self.max_angle
+        return _to_pixels(self, scale * x, scale * y), theta <= self.max_angle
 
     def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """pixels (*, 2) index coordinates → (unit rays (*, 3), valid (*) bool: a θ within
         :attr:`max_angle` was found)."""
-        pixels = np.asarray(pixels, dtype=np.float64)
-        mx = (pixels[..., 0] - self.cx) / self.fx
-        my = (pixels[..., 1] - self.cy) / self.fy
+        mx, my = _to_plane(self, pixels)
         rd = np.hypot(mx, my)
         max_angle = self.max_angle
         theta = np.minimum(rd, max_angle)
@@ -135,16 +144,13 @@ class DoubleSphere:
         denom = self.alpha * d2 + (1 - self.alpha) * zs
         valid = (z > -self._w2 * d1) & (denom > 0)
         denom = np.where(valid, denom, 1.0)
-        pixels = np.stack([self.fx * x / denom + self.cx, self.fy * y / denom + self.cy], axis=-1)
-        return pixels, valid
+        return _to_pixels(self, x / denom, y / denom), valid
 
     def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """pixels (*, 2) → (unit rays (*, 3), valid (*) bool: inside the model's image disc and
         unprojecting to a ray the model projects)."""
-        pixels = np.asarray(pixels, dtype=np.float64)
         a, xi = self.alpha, self.xi
-        mx = (pixels[..., 0] - self.cx) / self.fx
-        my = (pixels[..., 1] - self.cy) / self.fy
+        mx, my = _to_plane(self, pixels)
         r2 = mx * mx + my * my
         inside = np.ones(r2.shape, bool) if a <= 0.5 else r2 <= 1 / (2 * a - 1)
         root = np.sqrt(np.maximum(1 - (2 * a - 1) * r2, 0.0))
@@ -193,16 +199,13 @@ class ExtendedUnified:
         denom = self.alpha * rho + (1 - self.alpha) * z
         valid = (z > -self._w * rho) & (denom > 0)
         denom = np.where(valid, denom, 1.0)
-        pixels = np.stack([self.fx * x / denom + self.cx, self.fy * y / denom + self.cy], axis=-1)
-        return pixels, valid
+        return _to_pixels(self, x / denom, y / denom), valid
 
     def unproject(self, pixels: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """pixels (*, 2) → (unit rays (*, 3), valid (*) bool: inside the model's image disc and
         unprojecting to a ray the model projects)."""
-        pixels = np.asarray(pixels, dtype=np.float64)
         a, b = self.alpha, self.beta
-        mx = (pixels[..., 0] - self.cx) / self.fx
-        my = (pixels[..., 1] - self.cy) / self.fy
+        mx, my = _to_plane(self, pixels)
         r2 = mx * mx + my * my
         inside = np.ones(r2.shape, bool) if a <= 0.5 else r2 <= 1 / (b * (2 * a - 1))
         root = np.sqrt(np.maximum(1 - (2 * a - 1) * b * r2, 0.0))
