@@ -12,6 +12,12 @@ same pair rotated so that the image columns (the epipolar lines) become rows: th
 in the same run, since on a shared machine absolute times move with the load.  Every run is a fresh
 process, so its peak resident memory (``peak_rss_mb``) is its own.
 
+``frame_ms`` is the end-to-end frame time: the run's wall time (its first frame's stereo, not overlapped,
+and the writing of the outputs included) over its frames; ``steady_frame_ms`` the time between frames
+once the first is out (the mean interval over frames 1 … N − 1, ``steady_over_plain_sgbm`` its
+ratio), which a long recording approaches.  ``cpu_model`` names the machine's processor: the
+ratio to the plain call moves with it.
+
 The CPU time of the whole process per frame over the CPU time of the plain call (``cpu_over_plain_sgbm``)
 is printed too: on a loaded machine the wall-clock ratio also depends on how many threads each side
 keeps runnable (the plain call has two, the pipeline three), the CPU ratio much less.
@@ -78,12 +84,47 @@ def sequence_dir(width: int, height: int, args) -> Path:
     from omnivo.synth.render import RenderConfig
     from omnivo.synth.sequence import SequenceConfig, generate_sequence
 
-    seq_dir = Path(args.work) / f"seq_{width}x{height}_{args.layout}_s{args.seed}"
+    seq_dir = Path(args.work) / f"seq_{width}x{height}_{args.layout}_s{args.seed}_f{args.frames}"
     if not (seq_dir / "calib.yaml").is_file():
         cfg = SequenceConfig(frames=args.frames, layout=args.layout, seed=args.seed, extras=False,
                              render=RenderConfig(width=width, height=height))
         generate_sequence(seq_dir, cfg)
     return seq_dir
+
+
+class _FrameClock:
+    """A run observer noting when each frame's result comes out."""
+
+    def __init__(self):
+        self.times: list[float] = []
+
+    def on_start(self, sequence) -> None:
+        pass
+
+    def on_frame(self, result) -> None:
+        self.times.append(time.perf_counter())
+
+    def on_finish(self, summary) -> None:
+        pass
+
+    def steady_ms(self) -> float | None:
+        """Mean interval between the frames after the first (ms; keyframes' longer ones included);
+        None with fewer than 3 frames."""
+        t = self.times
+        return 1000 * (t[-1] - t[0]) / (len(t) - 1) if len(t) >= 3 else None
+
+
+def cpu_model() -> str:
+    """The processor's name (Linux: /proc/cpuinfo's ``model name``; else ``platform.processor()``)."""
+    import platform
+
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
 
 
 def bench_run(seq_dir: Path, out_dir: Path, config: str | None) -> dict:
@@ -95,17 +136,21 @@ def bench_run(seq_dir: Path, out_dir: Path, config: str | None) -> dict:
     wall_before, cpu_before = plain_sgbm_ms(frame.top, frame.bottom)
     load = [round(x, 2) for x in os.getloadavg()]
     cpu0 = time.process_time()
-    summary = run_sequence(seq_dir, out_dir, build_map=False, progress=False, config_path=config)
+    clock = _FrameClock()
+    summary = run_sequence(seq_dir, out_dir, build_map=False, progress=False, config_path=config, observer=clock)
     cpu_ms = 1000 * (time.process_time() - cpu0) / summary.frames
     wall_after, cpu_after = plain_sgbm_ms(frame.top, frame.bottom)
     reference, reference_cpu = 0.5 * (wall_before + wall_after), 0.5 * (cpu_before + cpu_after)
     frames = summary.frames
     frame_ms = 1000 / summary.end_to_end_fps
+    steady_ms = clock.steady_ms()
     metrics = summary.metrics or {}
     return {"size": f"{frame.bottom.shape[1]}x{frame.bottom.shape[0]}", "frames": frames,
             "end_to_end_fps": round(summary.end_to_end_fps, 2), "frame_ms": round(frame_ms, 1),
             "stage_ms_per_frame": {k: round(1000 * v / frames, 2) for k, v in summary.run.timings.items()},
             "plain_sgbm_ms": round(reference, 2), "frame_over_plain_sgbm": round(frame_ms / reference, 2),
+            "steady_frame_ms": None if steady_ms is None else round(steady_ms, 1),
+            "steady_over_plain_sgbm": None if steady_ms is None else round(steady_ms / reference, 2),
             "cpu_ms_per_frame": round(cpu_ms, 1), "plain_sgbm_cpu_ms": round(reference_cpu, 2),
             "cpu_over_plain_sgbm": round(cpu_ms / reference_cpu, 2),
             "peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / KIB, 1),
@@ -141,15 +186,32 @@ def bench_subprocess(seq_dir: Path, out_dir: Path, code: Path, config: str | Non
         return json.loads(row_file.read_text())
 
 
+RATIOS = ("frame_over_plain_sgbm", "steady_over_plain_sgbm", "cpu_over_plain_sgbm")
+"""Per-run ratios whose spread over the repeats is reported: the plain call itself moves by up to 60 %
+between and within processes on a shared 2-core machine (5.3–8.6 ms at 512 × 256), so one run's ratio
+says little; the median over repeats is the figure."""
+
+
 def _median_row(rows: list[dict]) -> dict:
+    """The run of median frame time, with every repeat's frame time and the median, min and max of
+    each ratio over the repeats."""
     row = sorted(rows, key=lambda r: r["frame_ms"])[len(rows) // 2]
-    return {**row, "repeats_frame_ms": [r["frame_ms"] for r in rows]} if len(rows) > 1 else row
+    if len(rows) == 1:
+        return row
+    spread = {}
+    for key in RATIOS:
+        values = [r[key] for r in rows if r.get(key) is not None]
+        if values:
+            spread[key] = {"median": round(float(np.median(values)), 2), "min": min(values), "max": max(values),
+                           "repeats": values}
+    return {**row, "repeats_frame_ms": [r["frame_ms"] for r in rows], "ratios_over_repeats": spread}
 
 
 def _line(label: str, row: dict) -> str:
     stages = ", ".join(f"{k} {v}" for k, v in row["stage_ms_per_frame"].items())
     return (f"{label}{row['size']}: {row['end_to_end_fps']} fps ({row['frame_ms']} ms per frame) = "
-            f"{row['frame_over_plain_sgbm']}× one plain SGBM call ({row['plain_sgbm_ms']} ms); CPU "
+            f"{row['frame_over_plain_sgbm']}× one plain SGBM call ({row['plain_sgbm_ms']} ms); steady "
+            f"{row.get('steady_frame_ms')} ms per frame = {row.get('steady_over_plain_sgbm')}×; CPU "
             f"{row['cpu_ms_per_frame']} ms per frame = {row['cpu_over_plain_sgbm']}× the call's "
             f"({row['plain_sgbm_cpu_ms']} ms); peak {row['peak_rss_mb']} MB; per frame: {stages}; "
             f"RTE {row['rte_m']:.5f} m, RRE {row['rre_deg']:.4f}°, ATE {row['ate_m']:.4f} m; "
@@ -204,12 +266,15 @@ def main(argv=None) -> int:
             row = {"code": name, **_median_row(runs[name])}
             results.append(row)
             print(_line(f"[{name}] " if args.baseline else "", row), flush=True)
+            for key, v in row.get("ratios_over_repeats", {}).items():
+                print(f"    {key} over {len(v['repeats'])} repeats: median {v['median']}, {v['min']}–{v['max']}")
         if args.profile:
             row["profile"] = profile_run(seq_dir, work / f"run_{size}_profile", config, args.profile)
             print("\n".join(f"  {p['cpu_ms_per_frame']:8.2f} ms  {p['function']}" for p in row["profile"]))
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     Path(args.out).write_text(json.dumps({"command": " ".join(["tools/bench_vo.py", *argv]),
-                                          "cpu_count": os.cpu_count(), "results": results}, indent=1) + "\n")
+                                          "cpu_count": os.cpu_count(), "cpu_model": cpu_model(),
+                                          "results": results}, indent=1) + "\n")
     print(f"wrote {args.out}")
     return 0
 
