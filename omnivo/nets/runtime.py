@@ -21,6 +21,9 @@ def flush_denormals() -> bool:
     return bool(torch.set_flush_denormal(True))
 
 
+UINT8_MAX = 255.0
+"""Full scale of the 8-bit images the networks read and write: inputs are scaled to [0, 1] by it."""
+
 AUTO_DEVICE = "auto"
 """Device spec for "the accelerator torch finds, else the CPU"."""
 

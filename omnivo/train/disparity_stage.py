@@ -31,6 +31,7 @@ from omnivo.nets.normal.config import config_dict as normal_config_dict
 from omnivo.nets.normal.config import normal_config, stored_normal_config
 from omnivo.nets.normal.inference import DEFAULT_CHECKPOINT as NORMAL_CHECKPOINT
 from omnivo.nets.normal.inference import STAGE as NORMAL_STAGE
+from omnivo.nets.runtime import UINT8_MAX
 from omnivo.nets.stereo.config import HOmniStereoConfig, config_dict, stereo_config
 from omnivo.nets.stereo.inference import STAGE_DISPARITY
 from omnivo.nets.stereo.loss import disparity_loss, loss_mask, masked_mean
@@ -39,7 +40,6 @@ from omnivo.nets.stereo.model import HOmniStereo
 from .stereo_data import build_stereo_datasets
 
 PRIOR_KEY = "prior_checkpoint"
-UINT8_MAX = 255.0
 LOW_TEXTURE_PREFIX = "lowtex_"
 BAD_PIXEL_PX = 1.0
 

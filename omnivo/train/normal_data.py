@@ -34,10 +34,10 @@ from omnivo.geometry.normals import cam_to_heading_aligned, normals_from_depth
 from omnivo.io.calib import CALIB_FILE
 from omnivo.io.pairs import PAIRS_FILE, open_pairs
 from omnivo.io.sequence import open_sequence
+from omnivo.nets.runtime import UINT8_MAX
 from omnivo.synth.dataset import StereoAugment, photometric_jitter
 
 NORMALS_DIR = "normals"
-UINT8_MAX = 255.0
 
 
 TINY_AUGMENT = StereoAugment(resize_height=(128, 256), crop=(128, 256))

@@ -27,6 +27,7 @@ from torch.utils.data import Dataset
 
 from omnivo.errors import InputError
 from omnivo.geometry.erp import is_full_sphere, polar_angle_rows
+from omnivo.nets.runtime import UINT8_MAX
 from omnivo.synth.pairs import PairsConfig, render_scene_pairs
 from omnivo.synth.render import CameraEffects, RenderConfig
 from omnivo.synth.scenes import seeded_rng
@@ -156,7 +157,7 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
 def record_tensors(rec: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
     """Pool arrays → the sample tensors of the stage (images (3, H, W) in [0, 1], maps (1, H, W),
     ``theta`` (1, H, 1))."""
-    img = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1).float() / 255.0  # noqa: E731
+    img = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1).float() / UINT8_MAX  # noqa: E731
     m = lambda a, t=torch.float32: torch.from_numpy(np.ascontiguousarray(a)).to(t)[None]  # noqa: E731
     sigma = rec["sigma"].astype(np.float32)
     return {"top": img(rec["top"]), "bottom": img(rec["bottom"]), "gt_disparity": m(rec["gt_disparity"]),

@@ -18,7 +18,7 @@ from omnivo.errors import InputError
 from omnivo.geometry.erp import ray_grid
 from omnivo.geometry.normals import cam_to_heading_aligned
 from omnivo.nets.checkpoint import load_state_strict, load_weights, save_weights, weights_payload
-from omnivo.nets.runtime import flush_denormals
+from omnivo.nets.runtime import UINT8_MAX, flush_denormals
 
 from .config import config_dict, stored_normal_config
 from .model import NormalEstimator, to_camera_frame
@@ -28,7 +28,6 @@ STAGE = "normal"
 """Stage name stored in the checkpoints of this model."""
 DEFAULT_CHECKPOINT = Path(__file__).resolve().parents[1] / "weights" / "normal_tiny.pt"
 """Bundled trained ``tiny`` checkpoint (model card: ``normal_tiny.md`` next to it)."""
-UINT8_MAX = 255.0
 
 
 def resolve_checkpoint(path: str | Path | None) -> Path:

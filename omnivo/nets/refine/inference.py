@@ -16,7 +16,7 @@ import torch
 from omnivo.config import from_dict
 from omnivo.errors import ConfigError
 from omnivo.nets.checkpoint import load_state_strict, load_weights, save_weights, weights_payload
-from omnivo.nets.runtime import flush_denormals
+from omnivo.nets.runtime import UINT8_MAX, flush_denormals
 
 from .config import RefineConfig, config_dict
 from .inputs import INVALID_SIGMA_PX
@@ -62,8 +62,6 @@ def save_refine_model(path: str | Path, model: RefineNet, meta: Mapping[str, Any
     return save_weights(path, weights_payload(STAGE, config_dict(model.cfg), model.state_dict(), meta, half))
 
 
-UINT8_MAX = 255.0
-"""Images are uint8: grey levels are divided by this."""
 FROZEN_SHAPES = 4
 """Input shapes whose traced network :class:`FrozenNet` keeps (the oldest is dropped beyond)."""
 
