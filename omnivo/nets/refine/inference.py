@@ -19,6 +19,7 @@ from omnivo.nets.checkpoint import load_state_strict, load_weights, save_weights
 from omnivo.nets.runtime import UINT8_MAX, flush_denormals
 
 from .config import RefineConfig, config_dict
+from .cpu_inputs import build_inputs_cpu
 from .inputs import INVALID_SIGMA_PX
 from .model import RefineNet
 
@@ -137,8 +138,14 @@ def predict(model: RefineNet, top: np.ndarray, bottom: np.ndarray, disparity: np
     img = lambda a: _tensor(grey_image(a), device)[None, None]  # noqa: E731
     m = lambda a: _tensor(a, device)[None, None]  # noqa: E731
     sig = np.where(np.isfinite(sigma), sigma, INVALID_SIGMA_PX).astype(np.float32)
-    ev = _tensor(np.stack(evidence[:model.cfg.evidence_channels]) if model.cfg.evidence_channels
-                 else np.zeros((0,) + disparity.shape, np.float32), device)[None].float()
-    d, log_sigma = model.refine(img(bottom), img(top), m(disparity.astype(np.float32)), m(valid.astype(bool)),
-                                m(sig), ev, theta, full_sphere, net=net)
+    disparity = disparity.astype(np.float32, copy=False)
+    if device.type == "cpu":  # the same input, built without torch's per-op overhead
+        x = build_inputs_cpu(model.cfg, grey_image(bottom), grey_image(top), disparity, valid.astype(bool), sig,
+                             evidence, theta.view(-1).numpy())
+        d, log_sigma = model.refine_inputs(torch.from_numpy(x)[None], m(disparity), full_sphere, net=net)
+    else:
+        ev = _tensor(np.stack(evidence[:model.cfg.evidence_channels]) if model.cfg.evidence_channels
+                     else np.zeros((0,) + disparity.shape, np.float32), device)[None].float()
+        d, log_sigma = model.refine(img(bottom), img(top), m(disparity), m(valid.astype(bool)),
+                                    m(sig), ev, theta, full_sphere, net=net)
     return d[0, 0].float().cpu().numpy(), torch.exp(log_sigma[0, 0].float()).cpu().numpy()

@@ -94,6 +94,13 @@ class RefineNet(nn.Module):
         network instead of this module's forward (same signature; an inference-optimised copy,
         :class:`omnivo.nets.refine.inference.FrozenNet`)."""
         x = build_inputs(self.cfg, bottom, top, disparity, valid, sigma, evidence, theta)
+        return self.refine_inputs(x, disparity, full_sphere, net)
+
+    def refine_inputs(self, x: torch.Tensor, disparity: torch.Tensor, full_sphere: bool = False,
+                      net: Callable[[torch.Tensor, tuple[int, int]], torch.Tensor] | None = None
+                      ) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`refine` from its network input ``x`` (:func:`~omnivo.nets.refine.inputs.build_inputs`,
+        or on a CPU :func:`~omnivo.nets.refine.cpu_inputs.build_inputs_cpu`) and the sgbm disparity."""
         h, w = disparity.shape[-2:]
         seam = SEAM_PAD // 2 if full_sphere else 0
         if seam:
