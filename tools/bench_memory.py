@@ -2,7 +2,7 @@
 
     .venv/bin/python tools/bench_memory.py [--size 256x128] [--source-frames 30] [--frames 5000]
         [--checkpoints 250 500 1000 2000 3000 4000 5000] [--stereo sgbm] [--seed 12]
-        [--parts no-map map graph] [--work out/bench_memory] [--out results/bench_memory.json]
+        [--parts no-map map loops graph] [--work out/bench_memory] [--out results/bench_memory.json]
 
 Renders a short sequence once (``omnivo synth sequence``, kept in ``--work``), plays it forwards
 and backwards (:class:`omnivo.io.ping_pong.PingPongSequence`, consistent indices and timestamps) to
@@ -38,7 +38,10 @@ KIB = 1024
 MIB = 1024 * 1024
 HOUR_FRAMES = 36_000
 """An hour at 10 fps: what the slope is extrapolated to."""
-PARTS = ("no-map", "map", "graph")
+PARTS = ("no-map", "map", "loops", "graph")
+"""``no-map`` / ``map``: the run with the defaults (loop closure off) without / with the map; ``loops``:
+without the map, with ``loops.enabled`` (the playback passes the same places again and again: every
+keyframe is a query, the loop database and the graph's loop keyframes fill up); ``graph``: below."""
 KEYFRAME_EVERY = 10
 """Frames per keyframe in the part ``graph`` (the 5000-frame render: 518 keyframes, one per 9.7 frames)."""
 EXTRA_EDGES = 2
@@ -66,11 +69,13 @@ class Checkpoints:
     def __init__(self, counts: list[int], out: Path):
         self.counts, self.out, self.rows = set(counts), out, []
         self._t = self._frames = None
+        self.loops = 0
 
     def on_start(self, sequence) -> None:
         self._t, self._frames = time.perf_counter(), 0
 
     def on_frame(self, result) -> None:
+        self.loops += len(result.loops)
         done = result.index + 1
         if done not in self.counts:
             return
@@ -79,7 +84,8 @@ class Checkpoints:
                           "rss_mb": round(current_rss_mb(), 1),
                           "fps_since_previous": round((done - self._frames) / (now - self._t), 2),
                           "map_keyframes_disk_mb": round(disk_mb(self.out / "map_keyframes"), 1),
-                          "saved_state_disk_mb": round(disk_mb(self.out / "resume"), 1)})
+                          "saved_state_disk_mb": round(disk_mb(self.out / "resume"), 1),
+                          "loops_so_far": self.loops})
         print(json.dumps(self.rows[-1]), flush=True)
         self._t, self._frames = now, done
 
@@ -99,28 +105,33 @@ def render_source(args, work: Path) -> Path:
     return seq_dir
 
 
-def one_run(args, seq_dir: Path, with_map: bool) -> dict:
+def one_run(args, seq_dir: Path, with_map: bool, loops: bool = False) -> dict:
     """The run itself (in the child process)."""
     from omnivo.io.ping_pong import PingPongSequence
     from omnivo.io.sequence import open_sequence
+    from omnivo.vo.config import OdometryConfig
     from omnivo.vo.run import run_sequence
 
     seq = PingPongSequence(open_sequence(seq_dir), args.frames)
-    out = Path(args.work) / ("run_map" if with_map else "run_no_map")
+    out = Path(args.work) / ("run_loops" if loops else "run_map" if with_map else "run_no_map")
     watch = Checkpoints(args.checkpoints, out)
+    cfg = OdometryConfig()
+    cfg.loops.enabled = loops
     before = current_rss_mb()
-    summary = run_sequence(seq, out, stereo=args.stereo, build_map=with_map, progress=False, observer=watch,
-                           evaluate=False)
+    summary = run_sequence(seq, out, stereo=args.stereo, config=cfg, build_map=with_map, progress=False,
+                           observer=watch, evaluate=False)
     rows = watch.rows
     first, last = rows[min(1, len(rows) - 1)], rows[-1]
     slope = (last["rss_mb"] - first["rss_mb"]) * KIB / max(last["frames"] - first["frames"], 1)
-    return {"with_map": with_map, "frames": summary.frames, "keyframes": summary.keyframes, "lost": summary.lost,
+    run_json = json.loads((out / "run.json").read_text())
+    return {"with_map": with_map, "loops_enabled": loops, "loop_closure": run_json.get("loop_closure"),
+            "loops_accepted": watch.loops, "frames": summary.frames, "keyframes": summary.keyframes, "lost": summary.lost,
             "rss_before_run_mb": round(before, 1), "checkpoints": rows,
             "rss_slope_kb_per_frame": round(slope, 2), "slope_between_frames": [first["frames"], last["frames"]],
             "rss_growth_per_hour_mb": round(slope * HOUR_FRAMES / KIB, 1),
             "peak_rss_with_map_build_mb": round(peak_rss_mb(), 1), "tracking_fps": round(summary.tracking_fps, 2),
             "end_to_end_fps": round(summary.end_to_end_fps, 2),
-            "map": json.loads((out / "run.json").read_text())["map"]}
+            "map": run_json["map"]}
 
 
 def graph_only(args) -> dict:
@@ -173,7 +184,7 @@ def _summary_line(r: dict) -> str:
         return ("pose graph alone: RSS " + ", ".join(f"{c['rss_mb']} MB at {c['frames']}" for c in r["checkpoints"])
                 + f"; slope {r['rss_slope_kb_per_frame']} kB/frame ({r['rss_growth_per_hour_mb']} MB per "
                 f"{HOUR_FRAMES} frames)")
-    return (f"{'map' if r['with_map'] else 'no map'}: {r['frames']} frames, peak RSS "
+    return (f"{_part(r)}: {r['frames']} frames, peak RSS "
             + ", ".join(f"{c['peak_rss_mb']} MB at {c['frames']}" for c in r["checkpoints"])
             + f"; RSS slope {r['rss_slope_kb_per_frame']} kB/frame ({r['rss_growth_per_hour_mb']} MB per "
             f"{HOUR_FRAMES} frames); with the map build {r['peak_rss_with_map_build_mb']} MB; "
@@ -181,7 +192,7 @@ def _summary_line(r: dict) -> str:
 
 
 def _part(r: dict) -> str:
-    return r.get("part") or ("map" if r["with_map"] else "no-map")
+    return r.get("part") or ("loops" if r.get("loops_enabled") else "map" if r["with_map"] else "no-map")
 
 
 def main(argv=None) -> int:
@@ -194,14 +205,14 @@ def main(argv=None) -> int:
     p.add_argument("--seed", type=int, default=12)
     p.add_argument("--work", default="out/bench_memory")
     p.add_argument("--out", default="results/bench_memory.json")
-    p.add_argument("--parts", nargs="+", choices=PARTS, default=list(PARTS))
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=["no-map", "map", "graph"])
     p.add_argument("--child", choices=PARTS, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     if args.child:
         result = graph_only(args) if args.child == "graph" else one_run(args, render_source(args, work),
-                                                                          args.child == "map")
+                                                                          args.child == "map", args.child == "loops")
         print("RESULT " + json.dumps(result), flush=True)
         return 0
     if set(args.parts) - {"graph"}:
