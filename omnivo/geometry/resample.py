@@ -17,6 +17,8 @@ point samples at arbitrary positions (keypoints, rays, warped pixels) are :mod:`
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import cv2
 import numpy as np
 
@@ -34,6 +36,16 @@ REMAP_DTYPES = (np.uint8, np.uint16, np.int16, np.float32, np.float64)
 
 _OUTSIDE = -64.0
 """Map coordinate far enough outside the padded image that every interpolation reads the 0 border."""
+
+
+@lru_cache(maxsize=8)
+def index_grid(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """(x, y): the column and row index of every pixel, each (H, W) float32, read-only and cached per
+    size (the identity maps of ``cv2.remap``, to which a warp adds its offsets)."""
+    x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
+    x.setflags(write=False)
+    y.setflags(write=False)
+    return x, y
 
 
 def _half_turn(rows: np.ndarray) -> np.ndarray:

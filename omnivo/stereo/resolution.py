@@ -22,11 +22,11 @@ A 360° rig records 2–6K ERP frames; the matching cost grows with the pixels t
 from __future__ import annotations
 
 import math
-from functools import lru_cache
 
 import cv2
 import numpy as np
 
+from ..geometry.resample import index_grid
 from ..geometry.rig import RigGeometry
 from .base import StereoResult
 from .matching import StereoMatchingConfig, grey_pair, guided_filter, refine_subpixel
@@ -97,22 +97,13 @@ def upsample_result(small: StereoResult, bottom: np.ndarray, rig: RigGeometry, f
     return StereoResult.from_disparity(disparity, sigma, valid & (disparity > 0), rig.baseline, rig.fov_deg)
 
 
-@lru_cache(maxsize=4)
-def _pixel_grid(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """(x, y) float32 (H, W) pixel index grids (read-only, cached per size)."""
-    x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
-    x.setflags(write=False)
-    y.setflags(write=False)
-    return x, y
-
-
 def refine_full_resolution(result: StereoResult, top: np.ndarray, bottom: np.ndarray, rig: RigGeometry,
                            cfg: StereoMatchingConfig) -> StereoResult:
     """The upsampled disparity refined to sub-pixel precision on the full-resolution pair: ``cfg``'s
     Gauss-Newton steps (:func:`.matching.refine_subpixel`), which the small pair could not give (its
     median filter after them measured worse: 1024×512 RTE 0.42 against 0.39 mm)."""
     grey_t, grey_b = grey_pair(top, bottom, cfg)
-    x, y = _pixel_grid(rig.height, rig.width)
+    x, y = index_grid(rig.height, rig.width)
     disparity = refine_subpixel(grey_b.astype(np.float32), grey_t.astype(np.float32), result.disparity, x, y, cfg)
     return StereoResult.from_disparity(disparity, result.uncertainty, result.valid, rig.baseline, rig.fov_deg)
 

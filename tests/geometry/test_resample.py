@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from omnivo.geometry.erp import pixel_to_ray, ray_grid, ray_to_pixel
-from omnivo.geometry.resample import ErpSampler, RemapMaps, pad_erp, remap
+from omnivo.geometry.resample import ErpSampler, RemapMaps, index_grid, pad_erp, remap
 
 from .synthetic import psnr, texture
 
@@ -139,3 +139,18 @@ class TestErpSampler:
         at_seam = ErpSampler(h, w, u, v)(img, interpolation)
         inside = ErpSampler(h, w, u + w // 2, v)(np.roll(img, w // 2, axis=1), interpolation)
         np.testing.assert_allclose(at_seam, inside, atol=1e-6)
+
+
+class TestIndexGrid:
+    def test_identity_maps_of_remap(self):
+        """x, y are the pixel's column and row: remapping through them returns the image itself."""
+        x, y = index_grid(3, 5)
+        assert x.shape == y.shape == (3, 5) and x.dtype == y.dtype == np.float32
+        assert (x[2] == np.arange(5)).all() and (y[:, 4] == np.arange(3)).all()
+        img = np.arange(15, dtype=np.float32).reshape(3, 5)
+        np.testing.assert_array_equal(cv2.remap(img, x, y, cv2.INTER_LINEAR), img)
+
+    def test_cached_and_read_only(self):
+        x, y = index_grid(4, 6)
+        assert index_grid(4, 6)[0] is x
+        assert not x.flags.writeable and not y.flags.writeable

@@ -11,25 +11,16 @@ channels). Training keeps the torch builder (batched, on any device).
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import cv2
 import numpy as np
+
+from omnivo.geometry.resample import index_grid
 
 from .config import RefineConfig
 from .inputs import DISPARITY_NORM_PX, INVALID_SIGMA_PX, disparity_scale
 
 SPACE_TO_DEPTH = 4
 """Half-resolution channels per full-resolution image channel (2 × 2 pixels)."""
-
-
-@lru_cache(maxsize=4)
-def _grid(height: int, width: int) -> tuple[np.ndarray, np.ndarray]:
-    """(column, row) index maps (H, W) float32, read-only."""
-    x, y = np.meshgrid(np.arange(width, dtype=np.float32), np.arange(height, dtype=np.float32))
-    x.setflags(write=False)
-    y.setflags(write=False)
-    return x, y
 
 
 def _mean_2x2(a: np.ndarray, out: np.ndarray) -> None:
@@ -63,7 +54,7 @@ def build_inputs_cpu(cfg: RefineConfig, grey_bottom: np.ndarray, grey_top: np.nd
     offsets = (0.0, *(k * scale for k in cfg.cost_offsets))
     channels = SPACE_TO_DEPTH * (2 + len(offsets)) + 3 + cfg.evidence_channels + 2
     x = np.empty((channels, hh, hw), np.float32)
-    map_x, map_y = _grid(h, w)
+    map_x, map_y = index_grid(h, w)
     c = 0
 
     def image_channel(a: np.ndarray) -> None:
