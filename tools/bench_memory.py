@@ -2,7 +2,8 @@
 
     .venv/bin/python tools/bench_memory.py [--size 256x128] [--source-frames 30] [--frames 5000]
         [--checkpoints 250 500 1000 2000 3000 4000 5000] [--stereo sgbm] [--seed 12]
-        [--parts no-map map loops graph] [--work out/bench_memory] [--out results/bench_memory.json]
+        [--parts no-map map loops graph] [--min-frames-between-loops N] [--work out/bench_memory]
+        [--out results/bench_memory.json]
 
 Renders a short sequence once (``omnivo synth sequence``, kept in ``--work``), plays it forwards
 and backwards (:class:`omnivo.io.ping_pong.PingPongSequence`, consistent indices and timestamps) to
@@ -117,6 +118,8 @@ def one_run(args, seq_dir: Path, with_map: bool, loops: bool = False) -> dict:
     watch = Checkpoints(args.checkpoints, out)
     cfg = OdometryConfig()
     cfg.loops.enabled = loops
+    if args.min_frames_between_loops is not None:
+        cfg.loops.min_frames_between_loops = args.min_frames_between_loops
     before = current_rss_mb()
     summary = run_sequence(seq, out, stereo=args.stereo, config=cfg, build_map=with_map, progress=False,
                            observer=watch, evaluate=False)
@@ -125,6 +128,7 @@ def one_run(args, seq_dir: Path, with_map: bool, loops: bool = False) -> dict:
     slope = (last["rss_mb"] - first["rss_mb"]) * KIB / max(last["frames"] - first["frames"], 1)
     run_json = json.loads((out / "run.json").read_text())
     return {"with_map": with_map, "loops_enabled": loops, "loop_closure": run_json.get("loop_closure"),
+            "min_frames_between_loops": cfg.loops.min_frames_between_loops,
             "loops_accepted": watch.loops, "frames": summary.frames, "keyframes": summary.keyframes, "lost": summary.lost,
             "rss_before_run_mb": round(before, 1), "checkpoints": rows,
             "rss_slope_kb_per_frame": round(slope, 2), "slope_between_frames": [first["frames"], last["frames"]],
@@ -206,6 +210,8 @@ def main(argv=None) -> int:
     p.add_argument("--work", default="out/bench_memory")
     p.add_argument("--out", default="results/bench_memory.json")
     p.add_argument("--parts", nargs="+", choices=PARTS, default=["no-map", "map", "graph"])
+    p.add_argument("--min-frames-between-loops", type=int,
+                   help="loops.min_frames_between_loops of the 'loops' part (default: the config's)")
     p.add_argument("--child", choices=PARTS, help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     work = Path(args.work)

@@ -331,6 +331,14 @@ class LoopConfig:
     capacity: int = 2000
     """Keyframes kept for verification (the oldest go first: bounded memory; 134 MB per 1000 at
     256 × 128, most of it the grey cubemap faces, which grow with the square of the width)."""
+    min_frames_between_loops: int = 0
+    """A keyframe is not queried when a loop accepted by then (its query ``latency_frames`` or more
+    before) has its query fewer than this many frames back (0 = every keyframe is queried).  Where a
+    place is revisited without end every keyframe closes loops, and the graph's time and memory grow
+    with them (``tools/bench_memory.py --parts loops``, README); spacing the loops bounds their number
+    to one per this many frames.  100 on a 4000-frame forwards-and-backwards play: 1201 → 109 loops,
+    the graph update flat at 4–5 ms a frame (without: 7.5 → 21 ms), RSS 412 → 286 MB; but on the
+    400-frame lap renders ATE +1 to +25 % (fewer loops to correct with), so it is off by default."""
     latency_frames: int = 5
     """A keyframe's verification (in the worker) is gated and added to the graph this many frames
     later, waiting for the worker only if it is not done: runs do not depend on thread timing."""

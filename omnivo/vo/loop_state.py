@@ -152,6 +152,7 @@ def restore_loops(loops: LoopClosure, folder: Path, state: LoopState, frame: int
 
 
 def pending_keyframes(loops: LoopClosure, keyframes: list[int], frame: int) -> list[LoopKeyframe]:
-    """The database keyframes (of ``keyframes``, the run's) whose verification is due after ``frame``."""
+    """The database keyframes (of ``keyframes``, the run's) whose verification is due after ``frame``
+    (those the run queried: not the ones ``loops.recently_looped`` skipped)."""
     due_after = {k for k in keyframes if k + loops.cfg.latency_frames > frame}
-    return [kf for kf in loops.db.keyframes if kf.index in due_after]
+    return [kf for kf in loops.db.keyframes if kf.index in due_after and not loops.recently_looped(kf.index)]

@@ -340,13 +340,26 @@ class LoopClosure:
         if result.is_keyframe:
             view = vo.keyframes.current
             kf = LoopKeyframe.of(view, self._describe(result.bottom))
-            self.submit(kf, result.bottom, view.stereo)
+            if not self.recently_looped(kf.index):
+                self.submit(kf, result.bottom, view.stereo)
             self.db.add(kf)
         ready = [r for due, r in self._done if due <= result.index]
         self._done = [(due, r) for due, r in self._done if due > result.index]
         if self.worker is not None:
             ready += self.worker.due(result.index)
         return self._gate_all(ready, vo)
+
+    def recently_looped(self, index: int) -> bool:
+        """Whether keyframe ``index`` is not queried (``min_frames_between_loops``): a loop gated by then
+        (query + ``latency_frames`` ≤ index) has its query fewer than that many frames back.  Only
+        loops gated before the keyframe count, so a resumed run decides as the uninterrupted one did."""
+        gap = self.cfg.min_frames_between_loops
+        for r in reversed(self.accepted):  # in query order (gated query + latency_frames later)
+            if r.query + gap <= index:
+                return False  # this one and the older ones are far enough back
+            if r.query + self.cfg.latency_frames <= index:
+                return True
+        return False
 
     def submit(self, kf: LoopKeyframe, bottom: np.ndarray, stereo: StereoResult) -> None:
         """Query the database with a new keyframe and verify its candidates (in the worker), due

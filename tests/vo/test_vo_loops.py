@@ -311,3 +311,28 @@ class TestBackgroundWorker:
         started.wait(5)
         w.cancel()
         assert ran == ["a"]
+
+
+class TestLoopSpacing:
+    def _closure(self, gap, accepted_queries, latency=5):
+        cfg = OdometryConfig(loops=LoopConfig(enabled=True, min_frames_between_loops=gap, latency_frames=latency))
+        loops = LoopClosure(cfg, RIG, threaded=False)
+        loops.accepted = [LoopResult(q, 0, 0.95, 0.0, accepted=True) for q in accepted_queries]
+        return loops
+
+    def test_off_by_default_every_keyframe_is_queried(self):
+        assert LoopConfig().min_frames_between_loops == 0
+        loops = self._closure(0, [100, 110])
+        assert not any(loops.recently_looped(k) for k in range(100, 200))
+
+    def test_a_keyframe_within_the_gap_of_a_gated_loop_is_skipped(self):
+        """A loop of query 100 is gated at frame 105 (latency 5): keyframes 105 … 149 are not queried
+        with a 50-frame gap; 150 is; before 105 the loop was not gated yet, so 101 … 104 are queried
+        (what the run knew then: a resumed run decides the same)."""
+        loops = self._closure(50, [100])
+        assert [k for k in range(95, 160) if loops.recently_looped(k)] == list(range(105, 150))
+
+    def test_the_latest_loop_in_the_gap_counts(self):
+        loops = self._closure(50, [10, 100, 120])
+        assert loops.recently_looped(160) and not loops.recently_looped(170)
+        assert not loops.recently_looped(60) and loops.recently_looped(50)
