@@ -2,6 +2,7 @@
 
     python tools/refine_pool.py POOL [--seed 1000] [--size 512x256] [--keep 800] [--scenes N]
     python tools/refine_pool.py POOL --from-pairs PAIRS_DIR [--max-pairs N]   # held-out pairs
+    ... --normals     # also the normal prior of every pair (model.normal_prior: the ablation)
 
 Without ``--scenes`` it renders until interrupted (run it beside ``omnivo train --stage refine``; the
 training re-lists the pool every epoch), continuing after the newest file already in POOL.
@@ -30,13 +31,20 @@ def main(argv=None) -> int:
     ap.add_argument("--scenes", type=int, default=None, help="scenes to render (default: until interrupted)")
     ap.add_argument("--from-pairs", default=None, help="convert this pairs folder instead of rendering")
     ap.add_argument("--max-pairs", type=int, default=None)
+    ap.add_argument("--normals", action="store_true",
+                    help="also store the bundled normal network's heading-aligned normals of each bottom image")
     args = ap.parse_args(argv)
     cv2.setNumThreads(1)
+    if args.normals:
+        import torch
+
+        torch.set_num_threads(1)  # the producer runs beside the training
     if args.from_pairs:
-        n = pool_from_pairs(args.from_pairs, args.pool, args.max_pairs)
+        n = pool_from_pairs(args.from_pairs, args.pool, args.max_pairs, normals=args.normals)
     else:
         w, h = (int(x) for x in args.size.lower().split("x"))
-        n = produce_pool(args.pool, PoolConfig(seed=args.seed, width=w, height=h, keep=args.keep), args.scenes)
+        n = produce_pool(args.pool, PoolConfig(seed=args.seed, width=w, height=h, keep=args.keep), args.scenes,
+                         normals=args.normals)
     print(f"wrote {n} pool pairs to {args.pool}")
     return 0
 

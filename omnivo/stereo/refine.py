@@ -14,7 +14,8 @@ disparity]. The uncertainty is the predicted σ = exp(log σ) in disparity px, t
 error model it was trained with (the expected absolute error). Where the network moves a valid sgbm
 disparity by less than ``keep_sgbm_px`` (:data:`KEEP_SGBM_PX`), sgbm's disparity and σ are kept. On a
 CPU the network runs as a :class:`~omnivo.nets.refine.inference.FrozenNet` (traced once per image
-size). Depth comes from the disparity with the spherical-stereo geometry (:meth:`StereoResult.from_disparity`). The network (and torch) is loaded on
+size). A checkpoint trained with the normal prior (``model.normal_prior``, the ablation of issue 19)
+also runs the bundled normal network on the bottom image of every pair. Depth comes from the disparity with the spherical-stereo geometry (:meth:`StereoResult.from_disparity`). The network (and torch) is loaded on
 first use; a missing checkpoint is reported then, as a :class:`~omnivo.errors.ConfigError`.
 """
 
@@ -83,6 +84,7 @@ class RefineMatcher(StereoMatcher):
         self._sgbm = SgbmMatcher(SgbmConfig(min_depth=self.config.min_depth))
         self._model = None
         self._net = None  # the model's FrozenNet
+        self._normal_model = None  # the normal prior's network, for checkpoints that take it
 
     @classmethod
     def weights_missing(cls) -> str | None:
@@ -100,6 +102,10 @@ class RefineMatcher(StereoMatcher):
             device = resolve_device(self.config.device, f"{config_where('refine')}.device")
             self._model = load_refine_model(self.config.checkpoint, device)
             self._net = FrozenNet(self._model)
+            if self._model.cfg.normal_prior:
+                from omnivo.nets.normal.inference import load_normal_estimator
+
+                self._normal_model = load_normal_estimator(None, device).eval()
         return self._model
 
     def build_tables(self, rig: RigGeometry) -> RefineTables:
@@ -111,12 +117,13 @@ class RefineMatcher(StereoMatcher):
                             full_sphere=is_full_sphere(rig.fov_deg))
 
     def match(self, top: np.ndarray, bottom: np.ndarray, rig: RigGeometry, tables: RefineTables) -> StereoResult:
-        from omnivo.nets.refine.inference import predict
+        from omnivo.nets.refine.inference import normal_prior_maps, predict
 
         base, features = self._sgbm.match_with_features(top, bottom, rig, tables.sgbm)
         model = self.model  # loads the network and its FrozenNet on first use
+        normals = None if self._normal_model is None else normal_prior_maps(self._normal_model, bottom, rig.fov_deg)
         disparity, sigma = predict(model, top, bottom, base.disparity, base.valid, base.uncertainty, features,
-                                   tables.theta, tables.full_sphere, self._net)
+                                   tables.theta, tables.full_sphere, self._net, normals)
         full = tables.sgbm.scales[0]
         disparity = np.clip(disparity, 0.0, full.max_disp_rows)
         if self.config.keep_sgbm_px > 0:

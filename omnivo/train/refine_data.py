@@ -12,7 +12,9 @@ mismatch of :data:`STRONG_EFFECTS` (non-ideal exposures of real rigs).
 One pool file ``<seed>_<index>.npz`` holds: ``top``, ``bottom`` (H, W, 3) uint8; ``gt_disparity``
 (H, W) float32 px (0 = no GT); ``disparity`` (H, W) float32 sgbm px; ``valid`` (H, W) bool sgbm;
 ``sigma`` (H, W) float16 sgbm σ px (+inf invalid); ``evidence`` (E, H, W) float16 sgbm evidence maps;
-``theta`` (H,) float32 row polar angles; ``baseline`` () float64; ``full_sphere`` () bool.
+``theta`` (H,) float32 row polar angles; ``baseline`` () float64; ``full_sphere`` () bool; with
+``--normals`` (the normal-prior ablation) also ``normals`` (3, H, W) float16: the heading-aligned
+normals the bundled normal network predicts for the bottom image.
 """
 
 from __future__ import annotations
@@ -55,17 +57,33 @@ class PoolConfig:
     """Pairs kept in the pool (the oldest are deleted beyond this; 0 = keep all)."""
 
 
-def pool_record(matcher, top: np.ndarray, bottom: np.ndarray, gt_disparity: np.ndarray, calib) -> dict:
-    """The pool arrays of one pair (module docstring): sgbm run on (top, bottom) with ``calib``."""
+def pool_record(matcher, top: np.ndarray, bottom: np.ndarray, gt_disparity: np.ndarray, calib,
+                normal_model=None) -> dict:
+    """The pool arrays of one pair (module docstring): sgbm run on (top, bottom) with ``calib``;
+    ``normal_model`` (a :class:`~omnivo.nets.normal.model.NormalEstimator`): also its normal prior."""
     from omnivo.stereo.base import check_pair
 
     rig = check_pair(top, bottom, calib)
     result, features = matcher.match_with_features(top, bottom, rig, matcher.tables(rig))
-    return dict(top=top, bottom=bottom, gt_disparity=gt_disparity.astype(np.float32),
-                disparity=result.disparity, valid=result.valid, sigma=result.uncertainty.astype(np.float16),
-                evidence=np.stack(features).astype(np.float16),
-                theta=polar_angle_rows(rig.height, rig.fov_deg).astype(np.float32),
-                baseline=np.float64(rig.baseline), full_sphere=np.bool_(is_full_sphere(rig.fov_deg)))
+    rec = dict(top=top, bottom=bottom, gt_disparity=gt_disparity.astype(np.float32),
+               disparity=result.disparity, valid=result.valid, sigma=result.uncertainty.astype(np.float16),
+               evidence=np.stack(features).astype(np.float16),
+               theta=polar_angle_rows(rig.height, rig.fov_deg).astype(np.float32),
+               baseline=np.float64(rig.baseline), full_sphere=np.bool_(is_full_sphere(rig.fov_deg)))
+    if normal_model is not None:
+        from omnivo.nets.refine.inference import normal_prior_maps
+
+        rec["normals"] = normal_prior_maps(normal_model, bottom, rig.fov_deg).astype(np.float16)
+    return rec
+
+
+def _normal_model(normals: bool):
+    """The bundled normal network for the pool's normal prior (None when not asked for)."""
+    if not normals:
+        return None
+    from omnivo.nets.normal.inference import load_normal_estimator
+
+    return load_normal_estimator(None, "cpu")
 
 
 def write_record(path: Path, record: dict) -> None:
@@ -89,9 +107,10 @@ def _pairs_config(cfg: PoolConfig, scene: int, count: int) -> PairsConfig:
 
 
 def produce_pool(pool: str | Path, cfg: PoolConfig, scenes: int | None = None, start_scene: int | None = None,
-                 progress: bool = True) -> int:
+                 progress: bool = True, normals: bool = False) -> int:
     """Render scenes from ``start_scene`` (default: after the newest file in the pool) on, for ``scenes``
-    scenes (None = until interrupted), writing every pair with its sgbm result → pairs written."""
+    scenes (None = until interrupted), writing every pair with its sgbm result (``normals``: and the
+    normal prior) → pairs written."""
     from tqdm import tqdm
 
     from omnivo.io.calib import Calib
@@ -100,6 +119,7 @@ def produce_pool(pool: str | Path, cfg: PoolConfig, scenes: int | None = None, s
     pool = Path(pool)
     pool.mkdir(parents=True, exist_ok=True)
     matcher = load("sgbm")
+    normal_model = _normal_model(normals)
     files = pool_files(pool)
     if start_scene is None:
         start_scene = (int(files[-1].stem.split("_")[1]) // cfg.pairs_per_scene + 1) if files else 0
@@ -110,7 +130,7 @@ def produce_pool(pool: str | Path, cfg: PoolConfig, scenes: int | None = None, s
         pcfg = _pairs_config(cfg, scene, (scene + 1) * cfg.pairs_per_scene)
         for i, s in render_scene_pairs(pcfg, scene):
             calib = Calib(baseline=float(s.meta["baseline"]), fov_deg=None)
-            rec = pool_record(matcher, s.top, s.bottom, np.where(s.valid, s.disparity, 0.0), calib)
+            rec = pool_record(matcher, s.top, s.bottom, np.where(s.valid, s.disparity, 0.0), calib, normal_model)
             write_record(pool / f"{cfg.seed}_{i:0{INDEX_DIGITS}d}.npz", rec)
             written += 1
             bar.update(1)
@@ -123,8 +143,9 @@ def produce_pool(pool: str | Path, cfg: PoolConfig, scenes: int | None = None, s
 
 
 def pool_from_pairs(pairs_dir: str | Path, out: str | Path, max_pairs: int | None = None,
-                    progress: bool = True) -> int:
-    """Write the pool files of an existing pairs folder (held-out evaluation data) → pairs written."""
+                    progress: bool = True, normals: bool = False) -> int:
+    """Write the pool files of an existing pairs folder (held-out evaluation data; ``normals``: with the
+    normal prior) → pairs written."""
     from tqdm import tqdm
 
     from omnivo.io.calib import Calib
@@ -135,12 +156,13 @@ def pool_from_pairs(pairs_dir: str | Path, out: str | Path, max_pairs: int | Non
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     matcher = load("sgbm")
+    normal_model = _normal_model(normals)
     n = len(folder) if max_pairs is None else min(max_pairs, len(folder))
     fov = None if folder.fov_deg is None else tuple(folder.fov_deg)
     for i in tqdm(range(n), desc="refine pool (held-out)", disable=not progress):
         s = folder.read(i, ("top", "bottom", "disparity", "mask", "meta"))
         calib = Calib(baseline=float(s.meta["baseline"]), fov_deg=fov)
-        rec = pool_record(matcher, s.top, s.bottom, np.where(s.valid, s.disparity, 0.0), calib)
+        rec = pool_record(matcher, s.top, s.bottom, np.where(s.valid, s.disparity, 0.0), calib, normal_model)
         write_record(out / f"heldout_{i:0{INDEX_DIGITS}d}.npz", rec)
     return n
 
@@ -156,36 +178,48 @@ def load_record(path: Path) -> dict[str, np.ndarray]:
 
 def record_tensors(rec: dict[str, np.ndarray]) -> dict[str, torch.Tensor]:
     """Pool arrays → the sample tensors of the stage (images (3, H, W) in [0, 1], maps (1, H, W),
-    ``theta`` (1, H, 1))."""
+    ``theta`` (1, H, 1); ``normals`` (3, H, W) when the record has them)."""
     img = lambda a: torch.from_numpy(np.ascontiguousarray(a)).permute(2, 0, 1).float() / UINT8_MAX  # noqa: E731
     m = lambda a, t=torch.float32: torch.from_numpy(np.ascontiguousarray(a)).to(t)[None]  # noqa: E731
     sigma = rec["sigma"].astype(np.float32)
-    return {"top": img(rec["top"]), "bottom": img(rec["bottom"]), "gt_disparity": m(rec["gt_disparity"]),
+    out = {"top": img(rec["top"]), "bottom": img(rec["bottom"]), "gt_disparity": m(rec["gt_disparity"]),
             "disparity": m(rec["disparity"]), "valid": m(rec["valid"], torch.bool),
             "sigma": m(np.where(np.isfinite(sigma), sigma, 0.0)),
             "evidence": torch.from_numpy(rec["evidence"].astype(np.float32)),
             "theta": torch.from_numpy(rec["theta"]).view(1, -1, 1)}
+    if "normals" in rec:
+        out["normals"] = torch.from_numpy(np.ascontiguousarray(rec["normals"]).astype(np.float32))
+    return out
 
 
 def augment_record(rec: dict[str, np.ndarray], rng: np.random.Generator, crop_width: int | None) -> dict:
     """Random longitude roll and mirror (exact for a 360° pair: epipolar lines are columns) and a
-    full-height column crop of ``crop_width`` (None = whole width)."""
+    full-height column crop of ``crop_width`` (None = whole width).
+
+    The heading-aligned normals are unchanged by a roll (that is what heading-aligned means) and
+    mirrored with their x component negated (λ → −λ mirrors the heading (sin λ, 0, cos λ) in x); the
+    network's own prediction on a mirrored image would be only about that."""
     out = dict(rec)
     w = rec["bottom"].shape[1]
     maps = ("top", "bottom", "gt_disparity", "disparity", "valid", "sigma")
+    stacks = tuple(k for k in ("evidence", "normals") if k in rec)  # (C, H, W)
     if bool(rec["full_sphere"]):
         shift = int(rng.integers(w))
         flip = bool(rng.random() < 0.5)
         for k in maps:
             a = np.roll(rec[k], shift, axis=1)
             out[k] = a[:, ::-1] if flip else a
-        e = np.roll(rec["evidence"], shift, axis=2)
-        out["evidence"] = e[:, :, ::-1] if flip else e
+        for k in stacks:
+            e = np.roll(rec[k], shift, axis=2)
+            out[k] = e[:, :, ::-1] if flip else e
+        if flip and "normals" in rec:
+            out["normals"] = out["normals"] * np.array([-1, 1, 1], out["normals"].dtype)[:, None, None]
     if crop_width is not None and crop_width < w:
         left = int(rng.integers(w - crop_width + 1))
         for k in maps:
             out[k] = out[k][:, left:left + crop_width]
-        out["evidence"] = out["evidence"][:, :, left:left + crop_width]
+        for k in stacks:
+            out[k] = out[k][:, :, left:left + crop_width]
     return out
 
 

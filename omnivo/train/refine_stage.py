@@ -63,7 +63,7 @@ def data_config(section: Mapping[str, Any] | None, where: str) -> RefineDataConf
 def refine_batch(model: RefineNet, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
     """(refined disparity, log σ) of a batch of pool samples (crops: no seam wrap)."""
     return model.refine(batch["bottom"], batch["top"], batch["disparity"], batch["valid"], batch["sigma"],
-                        batch["evidence"], batch["theta"])
+                        batch["evidence"], batch["theta"], normals=batch.get("normals"))
 
 
 def laplace_nll(disparity: torch.Tensor, log_sigma: torch.Tensor, gt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -123,7 +123,8 @@ def evaluate_refine(model: RefineNet, loader, device: torch.device) -> dict[str,
         batch = {k: v.to(device) for k, v in batch.items()}
         start = time.perf_counter()
         disparity, log_sigma = model.refine(batch["bottom"], batch["top"], batch["disparity"], batch["valid"],
-                                            batch["sigma"], batch["evidence"], batch["theta"], full_sphere=True)
+                                            batch["sigma"], batch["evidence"], batch["theta"], full_sphere=True,
+                                            normals=batch.get("normals"))
         seconds += time.perf_counter() - start
         for i in range(disparity.shape[0]):
             gt = batch["gt_disparity"][i, 0].float().cpu().numpy()

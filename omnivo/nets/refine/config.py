@@ -11,6 +11,10 @@ from omnivo.errors import ConfigError
 EVIDENCE_CHANNELS = 10
 """sgbm evidence feature maps fed to the net (``stereo.matching.EVIDENCE_FEATURES``, in that order)."""
 
+NORMAL_PRIOR_CHANNELS = 3
+"""Channels of the normal prior among the inputs when it is on: the heading-aligned normals
+(``shared/CONVENTIONS.md``) that ``omnivo.nets.normal`` predicts for the bottom image."""
+
 
 @dataclass(frozen=True)
 class RefineConfig:
@@ -22,6 +26,10 @@ class RefineConfig:
     """Residual depthwise-separable blocks at each of those scales (encoder side)."""
     evidence_channels: int = EVIDENCE_CHANNELS
     """sgbm evidence maps among the inputs (0 = none)."""
+    normal_prior: bool = False
+    """Feed the heading-aligned normal prior (:data:`NORMAL_PRIOR_CHANNELS` channels, 2 × 2 means) of
+    the bottom image, as the paper does with its stereo network (issue 19's ablation; the prior costs a
+    normal-network pass per pair: off by default)."""
     cost_offsets: tuple[float, ...] = (-2.0, -1.0, 1.0, 2.0)
     """Extra disparity offsets (px at ``ref_height``) at which the top image is also warped: their
     absolute grey differences to the bottom image are a local cost volume around the sgbm disparity."""

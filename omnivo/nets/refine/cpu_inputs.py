@@ -14,9 +14,10 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
+from omnivo.errors import ConfigError
 from omnivo.geometry.resample import index_grid
 
-from .config import RefineConfig
+from .config import NORMAL_PRIOR_CHANNELS, RefineConfig
 from .inputs import DISPARITY_NORM_PX, INVALID_SIGMA_PX, disparity_scale
 
 SPACE_TO_DEPTH = 4
@@ -40,19 +41,22 @@ def _space_to_depth(a: np.ndarray, out: np.ndarray) -> None:
 
 
 def build_inputs_cpu(cfg: RefineConfig, grey_bottom: np.ndarray, grey_top: np.ndarray, disparity: np.ndarray,
-                     valid: np.ndarray, sigma: np.ndarray, evidence: list[np.ndarray], theta_rows: np.ndarray) -> np.ndarray:
+                     valid: np.ndarray, sigma: np.ndarray, evidence: list[np.ndarray], theta_rows: np.ndarray,
+                     normals: np.ndarray | None = None) -> np.ndarray:
     """(input_channels(cfg), H/2, W/2) float32 network input of one pair (H, W even).
 
     grey_bottom, grey_top: (H, W) float32 in [0, 1] (``inference.grey_image``); disparity: (H, W) sgbm px
     (0 where invalid); valid: (H, W) bool; sigma: (H, W) finite sgbm σ px; evidence: the sgbm evidence
     maps, (H, W) each (at least ``cfg.evidence_channels`` of them); theta_rows: (H,) polar angle of each
-    row (rad).
+    row (rad); normals: (3, H, W) float32 heading-aligned normal prior of the bottom image (models with
+    ``normal_prior`` only).
     """
     h, w = disparity.shape
     hh, hw = h // 2, w // 2
     scale = disparity_scale(cfg, h)
     offsets = (0.0, *(k * scale for k in cfg.cost_offsets))
-    channels = SPACE_TO_DEPTH * (2 + len(offsets)) + 3 + cfg.evidence_channels + 2
+    prior = NORMAL_PRIOR_CHANNELS if cfg.normal_prior else 0
+    channels = SPACE_TO_DEPTH * (2 + len(offsets)) + 3 + cfg.evidence_channels + prior + 2
     x = np.empty((channels, hh, hw), np.float32)
     map_x, map_y = index_grid(h, w)
     c = 0
@@ -74,7 +78,10 @@ def build_inputs_cpu(cfg: RefineConfig, grey_bottom: np.ndarray, grey_top: np.nd
               np.log(sig / np.float32(scale))):
         _mean_2x2(a.astype(np.float32, copy=False), x[c])
         c += 1
-    for a in evidence[:cfg.evidence_channels]:
+    if prior and normals is None:
+        raise ConfigError("this refine model takes the normal prior (model.normal_prior): no normals given")
+    prior_maps = [] if not prior else normals[:prior]
+    for a in [*evidence[:cfg.evidence_channels], *prior_maps]:
         _mean_2x2(a, x[c])
         c += 1
     theta = ((theta_rows[0::2] + theta_rows[1::2]) * np.float32(0.5)).astype(np.float32)[:hh, None]

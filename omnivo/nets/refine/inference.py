@@ -120,6 +120,15 @@ def grey_image(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(rgb.astype(np.float32), cv2.COLOR_RGB2GRAY) * np.float32(1.0 / UINT8_MAX)
 
 
+def normal_prior_maps(normal_model, bottom: np.ndarray, fov_deg=None) -> np.ndarray:
+    """The normal prior of a model with ``normal_prior``: (3, H, W) float32 heading-aligned normals that
+    ``normal_model`` (an :class:`omnivo.nets.normal.model.NormalEstimator`) predicts for the bottom
+    image (H, W, 3) uint8 of field of view ``fov_deg`` (None = full sphere)."""
+    from omnivo.nets.normal.inference import estimate_normals
+
+    return np.ascontiguousarray(estimate_normals(normal_model, bottom, fov_deg).normals_ha.transpose(2, 0, 1))
+
+
 def _tensor(a: np.ndarray, device) -> torch.Tensor:
     return torch.from_numpy(np.ascontiguousarray(a)).to(device)
 
@@ -127,12 +136,13 @@ def _tensor(a: np.ndarray, device) -> torch.Tensor:
 @torch.inference_mode()
 def predict(model: RefineNet, top: np.ndarray, bottom: np.ndarray, disparity: np.ndarray, valid: np.ndarray,
             sigma: np.ndarray, evidence: list[np.ndarray], theta: torch.Tensor, full_sphere: bool,
-            net: FrozenNet | None = None) -> tuple[np.ndarray, np.ndarray]:
+            net: FrozenNet | None = None, normals: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Refined disparity (px) and σ (px) of one pair → two (H, W) float32 maps.
 
     top, bottom: (H, W, 3) uint8; disparity, valid, sigma: (H, W) sgbm maps (σ +inf where invalid);
     evidence: the sgbm evidence maps, (H, W) each; theta: (1, 1, H, 1) row polar angles on the
-    model's device; net: the model's :class:`FrozenNet` (None: the eager model).
+    model's device; net: the model's :class:`FrozenNet` (None: the eager model); normals: (3, H, W) the
+    normal prior (:func:`normal_prior_maps`; models with ``normal_prior`` only).
     """
     device = theta.device
     img = lambda a: _tensor(grey_image(a), device)[None, None]  # noqa: E731
@@ -141,11 +151,12 @@ def predict(model: RefineNet, top: np.ndarray, bottom: np.ndarray, disparity: np
     disparity = disparity.astype(np.float32, copy=False)
     if device.type == "cpu":  # the same input, built without torch's per-op overhead
         x = build_inputs_cpu(model.cfg, grey_image(bottom), grey_image(top), disparity, valid.astype(bool), sig,
-                             evidence, theta.view(-1).numpy())
+                             evidence, theta.view(-1).numpy(), normals)
         d, log_sigma = model.refine_inputs(torch.from_numpy(x)[None], m(disparity), full_sphere, net=net)
     else:
         ev = _tensor(np.stack(evidence[:model.cfg.evidence_channels]) if model.cfg.evidence_channels
                      else np.zeros((0,) + disparity.shape, np.float32), device)[None].float()
+        prior = None if normals is None else _tensor(normals.astype(np.float32), device)[None]
         d, log_sigma = model.refine(img(bottom), img(top), m(disparity), m(valid.astype(bool)),
-                                    m(sig), ev, theta, full_sphere, net=net)
+                                    m(sig), ev, theta, full_sphere, net=net, normals=prior)
     return d[0, 0].float().cpu().numpy(), torch.exp(log_sigma[0, 0].float()).cpu().numpy()

@@ -3,7 +3,8 @@
 Shapes: images (B, 3, H, W) RGB or (B, 1, H, W) grey (:func:`grey`), float in [0, 1]; ``disparity`` (B, 1, H, W) sgbm px (0 where invalid);
 ``valid`` (B, 1, H, W) bool; ``sigma`` (B, 1, H, W) sgbm uncertainty px (finite; invalid pixels get
 :data:`INVALID_SIGMA_PX`); ``evidence`` (B, E, H, W) the sgbm evidence maps; ``theta`` (B, 1, H, 1)
-polar angle of each row (rad). Disparities are on the bottom image: the bottom pixel (u, v) sees the
+polar angle of each row (rad); ``normals`` (B, 3, H, W) the heading-aligned normal prior of the
+bottom image (only with ``RefineConfig.normal_prior``). Disparities are on the bottom image: the bottom pixel (u, v) sees the
 top image at (u, v + d) (``shared/CONVENTIONS.md``).
 """
 
@@ -11,6 +12,8 @@ from __future__ import annotations
 
 import torch
 import torch.nn.functional as F
+
+from omnivo.errors import ConfigError
 
 from .config import RefineConfig
 
@@ -65,12 +68,12 @@ def disparity_scale(cfg: RefineConfig, height: int) -> float:
     return height / cfg.ref_height
 
 
-def build_inputs(cfg: RefineConfig, bottom, top, disparity, valid, sigma, evidence, theta) -> torch.Tensor:
+def build_inputs(cfg: RefineConfig, bottom, top, disparity, valid, sigma, evidence, theta, normals=None) -> torch.Tensor:
     """(B, input_channels(cfg), H/2, W/2) network input at half resolution (module docstring for the
     arguments; H and W even): the full-resolution grey bottom image, the grey top image warped by
     the disparity, their absolute difference and the differences at the config's ``cost_offsets``,
     space-to-depth (2 × 2 pixels → 4 channels each);
-    the other maps averaged over 2 × 2 pixels."""
+    the other maps (the normal prior's last, before the rows' sin θ and cos θ) averaged over 2 × 2 pixels."""
     scale = disparity_scale(cfg, disparity.shape[-2])
     g_b = grey(bottom)
     warped = warp_top(grey(top), disparity, (0.0, *(k * scale for k in cfg.cost_offsets)))
@@ -81,6 +84,11 @@ def build_inputs(cfg: RefineConfig, bottom, top, disparity, valid, sigma, eviden
                                 torch.log(sig / scale)], dim=1))]
     if cfg.evidence_channels:
         maps.append(mean_2x2(evidence[:, :cfg.evidence_channels]))
+    if cfg.normal_prior:
+        if normals is None:
+            raise ConfigError("this refine model takes the normal prior (model.normal_prior): no normals given "
+                              "(a training pool made with tools/refine_pool.py --normals)")
+        maps.append(mean_2x2(normals))
     maps = torch.cat(maps, dim=1)
     theta = F.avg_pool2d(theta, (2, 1))
     h, w = maps.shape[-2:]

@@ -14,7 +14,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .config import RefineConfig
+from .config import NORMAL_PRIOR_CHANNELS, RefineConfig
 from .inputs import apply_outputs, build_inputs
 
 SIZE_MULTIPLE = 8
@@ -32,8 +32,10 @@ ENCODER_DILATIONS = ((1, 1), (1, 2), (2, 4))
 
 
 def input_channels(cfg: RefineConfig) -> int:
-    """Channels of the network input (+ 1: the log σ of sgbm; 4 per cost offset: space-to-depth)."""
-    return BASE_CHANNELS + 1 + cfg.evidence_channels + 4 * len(cfg.cost_offsets)
+    """Channels of the network input (+ 1: the log σ of sgbm; 4 per cost offset: space-to-depth; the
+    normal prior's when it is on)."""
+    return (BASE_CHANNELS + 1 + cfg.evidence_channels + 4 * len(cfg.cost_offsets)
+            + (NORMAL_PRIOR_CHANNELS if cfg.normal_prior else 0))
 
 
 class SeparableBlock(nn.Module):
@@ -86,14 +88,15 @@ class RefineNet(nn.Module):
         return torch.cat([out[:, :1], out[:, 1:].clamp(lo, hi)], dim=1)
 
     def refine(self, bottom, top, disparity, valid, sigma, evidence, theta, full_sphere: bool = False,
-               net: Callable[[torch.Tensor, tuple[int, int]], torch.Tensor] | None = None
+               net: Callable[[torch.Tensor, tuple[int, int]], torch.Tensor] | None = None, normals=None
                ) -> tuple[torch.Tensor, torch.Tensor]:
         """Refined disparity and log σ (px), both (B, 1, H, W), of the sgbm result (arguments as
         :func:`omnivo.nets.refine.inputs.build_inputs`). A 360° input is wrapped by SEAM_PAD columns
         on each side; the size is padded (replicated) to a multiple of SIZE_MULTIPLE. ``net``: runs the
         network instead of this module's forward (same signature; an inference-optimised copy,
-        :class:`omnivo.nets.refine.inference.FrozenNet`)."""
-        x = build_inputs(self.cfg, bottom, top, disparity, valid, sigma, evidence, theta)
+        :class:`omnivo.nets.refine.inference.FrozenNet`); ``normals``: the normal prior (models with
+        ``normal_prior`` only)."""
+        x = build_inputs(self.cfg, bottom, top, disparity, valid, sigma, evidence, theta, normals)
         return self.refine_inputs(x, disparity, full_sphere, net)
 
     def refine_inputs(self, x: torch.Tensor, disparity: torch.Tensor, full_sphere: bool = False,

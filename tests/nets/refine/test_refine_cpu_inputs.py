@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 import torch
 
+from omnivo.errors import ConfigError
 from omnivo.nets.refine.config import RefineConfig
 from omnivo.nets.refine.cpu_inputs import build_inputs_cpu
 from omnivo.nets.refine.inference import grey_image, predict
@@ -25,13 +26,20 @@ def _pair(h=32, w=64, seed=0, cfg=RefineConfig()):
     return top, bottom, disparity, valid, sigma, evidence, theta
 
 
-def _torch_inputs(cfg, top, bottom, disparity, valid, sigma, evidence, theta):
+def _normals(h, w, seed=1):
+    """(3, H, W) float32 unit vectors (a stand-in for the normal prior)."""
+    n = np.random.default_rng(seed).normal(size=(3, h, w)).astype(np.float32)
+    return n / np.linalg.norm(n, axis=0, keepdims=True)
+
+
+def _torch_inputs(cfg, top, bottom, disparity, valid, sigma, evidence, theta, normals=None):
     t = lambda a: torch.from_numpy(np.ascontiguousarray(a))[None, None]  # noqa: E731
     sig = np.where(np.isfinite(sigma), sigma, INVALID_SIGMA_PX).astype(np.float32)
     ev = torch.from_numpy(np.stack(evidence[:cfg.evidence_channels]) if cfg.evidence_channels
                           else np.zeros((0,) + disparity.shape, np.float32))[None]
+    prior = None if normals is None else torch.from_numpy(normals)[None]
     return build_inputs(cfg, t(grey_image(bottom)), t(grey_image(top)), t(disparity), t(valid), t(sig), ev,
-                        torch.from_numpy(theta).view(1, 1, -1, 1))[0].numpy()
+                        torch.from_numpy(theta).view(1, 1, -1, 1), prior)[0].numpy()
 
 
 class TestBuildInputsCpu:
@@ -55,6 +63,23 @@ class TestBuildInputsCpu:
         x = build_inputs_cpu(cfg, grey_image(bottom), grey_image(top), disparity, valid, sig, evidence, theta)
         np.testing.assert_allclose(x, _torch_inputs(cfg, top, bottom, disparity, valid, sigma, evidence, theta),
                                    rtol=0, atol=2e-5)
+
+    def test_with_the_normal_prior(self):
+        """Three more channels (the normals' 2 × 2 means, after the evidence, before sin θ / cos θ),
+        equal in both builders; a model that takes the prior refuses to run without it."""
+        cfg = RefineConfig(normal_prior=True)
+        top, bottom, disparity, valid, sigma, evidence, theta = _pair(cfg=cfg)
+        normals = _normals(*disparity.shape)
+        sig = np.where(np.isfinite(sigma), sigma, INVALID_SIGMA_PX).astype(np.float32)
+        x = build_inputs_cpu(cfg, grey_image(bottom), grey_image(top), disparity, valid, sig, evidence, theta, normals)
+        assert x.shape[0] == input_channels(cfg) == input_channels(RefineConfig()) + 3
+        np.testing.assert_allclose(x, _torch_inputs(cfg, top, bottom, disparity, valid, sigma, evidence, theta, normals),
+                                   rtol=0, atol=2e-5)
+        np.testing.assert_allclose(x[-5:-2], normals.reshape(3, 16, 2, 32, 2).mean(axis=(2, 4)), atol=1e-6)
+        with pytest.raises(ConfigError, match="normal prior"):
+            build_inputs_cpu(cfg, grey_image(bottom), grey_image(top), disparity, valid, sig, evidence, theta)
+        with pytest.raises(ConfigError, match="normal prior"):
+            _torch_inputs(cfg, top, bottom, disparity, valid, sigma, evidence, theta)
 
 
 class TestPredictOnCpu:
