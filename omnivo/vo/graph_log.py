@@ -54,9 +54,12 @@ class LoggedPoseGraph(PoseGraph):
         self._write({"op": EDGE, "a": int(key_a), "b": int(key_b), "T": _floats(T_a_b), "cov": _floats(covariance),
                      "robust": bool(robust)})
 
-    def retire(self, keys, anchor: int | None) -> None:
-        super().retire(keys, anchor)
-        self._write({"op": RETIRE, "keys": [int(k) for k in keys], "anchor": None if anchor is None else int(anchor)})
+    def retire(self, keys, anchor: int | None, end: int | None = None) -> None:
+        super().retire(keys, anchor, end)
+        record = {"op": RETIRE, "keys": [int(k) for k in keys], "anchor": None if anchor is None else int(anchor)}
+        if end is not None:
+            record["end"] = int(end)
+        self._write(record)
 
     def update(self) -> None:
         self._write({"op": UPDATE})
@@ -98,7 +101,7 @@ def _apply(graph: PoseGraph, r: dict) -> None:
     elif op == EDGE:
         graph.add_edge(r["a"], r["b"], np.reshape(r["T"], (4, 4)), np.reshape(r["cov"], (6, 6)), robust=r["robust"])
     elif op == RETIRE:
-        graph.retire(r["keys"], r["anchor"])
+        graph.retire(r["keys"], r["anchor"], r.get("end"))  # logs written before "end" have none
     elif op == UPDATE:
         graph.update()
     else:

@@ -379,7 +379,7 @@ class Odometry:
                 reason = reason or f"new keyframe: {kf_reason}"
                 parent = (reloc.match, reloc.T_match_query, reloc.covariance) if reloc is not None else (kf.index, *state)
                 self._chain[frame.index] = parent
-                self.graph.retire([k for k in self._since_kf if k != kf.index], kf.index)
+                self.graph.retire([k for k in self._since_kf if k != kf.index], kf.index, frame.index)
                 self._retire_old_keyframe()
                 self._since_kf = {}
                 state = (np.eye(4), np.zeros((6, 6)))

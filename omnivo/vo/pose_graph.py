@@ -15,8 +15,12 @@ a label: every pose is stamped :data:`KEEP` when it comes (never leaves) and a r
 :data:`LEAVE` in the update that marginalises it (the smoother orders it first and re-eliminates its
 part of the Bayes tree, so that it is a leaf for ``ISAM2.marginalizeLeaves``; its information stays as
 a linear factor on the poses around it).  From then on a retired pose is its anchor's estimate times
-the relative pose it had just before (12 floats): a frame follows later corrections (loops) of its
-keyframe; a retired keyframe (anchored to the world) stays where it was.
+the relative pose it had just before (12 floats); a frame between two keyframes (``end``: the later
+one) is that of both, blended by its place between them (:meth:`RetiredPoses.pose`), so that a later
+correction (a loop) bends the path between them as the graph with every pose kept does, instead of
+moving the frames rigidly with the earlier keyframe (which added 10 % to the RTE and ATE of a two-lap
+render with loop closure: 2.28 → 2.50 mm, 2.24 → 2.47 cm); a retired keyframe (anchored to the world)
+stays where it was.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..geometry.poses import exp_so3, log_so3
 from .config import PoseGraphConfig
 
 ROT_DOF = 3
@@ -69,11 +74,34 @@ class RetiredPoses:
     """(n,) int64, increasing."""
     T_anchor_key: np.ndarray
     """(n, 3, 4) the top rows of the relative poses."""
+    end: int | None = None
+    """The keyframe after ``keys`` (None: the poses follow ``anchor`` alone)."""
+    T_end_key: np.ndarray | None = None
+    """(n, 3, 4) the relative poses to ``end``."""
 
     def relative(self, key: int) -> np.ndarray:
         """T_anchor_key (4, 4) of one of ``keys``."""
+        return _homogeneous(self.T_anchor_key[int(np.searchsorted(self.keys, key))])
+
+    def pose(self, key: int, T_world_anchor: np.ndarray, T_world_end: np.ndarray | None) -> np.ndarray:
+        """T_world_key (4, 4) of one of ``keys`` from its anchors' poses (T_world_anchor: identity for the
+        world).  With an ``end``: the two estimates T_world_anchor · T_anchor_key and T_world_end ·
+        T_end_key (equal when retired), blended with the weight w = (key − anchor) / (end − anchor) of
+        the end: rotation along the geodesic, translation linearly."""
         i = int(np.searchsorted(self.keys, key))
-        return np.vstack([self.T_anchor_key[i], [0.0, 0.0, 0.0, 1.0]])
+        T_a = T_world_anchor @ _homogeneous(self.T_anchor_key[i])
+        if self.end is None or T_world_end is None:
+            return T_a
+        T_b = T_world_end @ _homogeneous(self.T_end_key[i])
+        w = (key - self.anchor) / (self.end - self.anchor)
+        out = T_a.copy()
+        out[:3, :3] = T_a[:3, :3] @ exp_so3(w * log_so3(T_a[:3, :3].T @ T_b[:3, :3]))
+        out[:3, 3] = (1.0 - w) * T_a[:3, 3] + w * T_b[:3, 3]
+        return out
+
+
+def _homogeneous(top: np.ndarray) -> np.ndarray:
+    return np.vstack([top, [0.0, 0.0, 0.0, 1.0]])
 
 
 class PoseGraph:
@@ -95,12 +123,12 @@ class PoseGraph:
         """The keys that are ISAM2 variables (the others are retired)."""
         self._stamps: dict[int, float] = {}
         """The smoother's timestamps of the next update (the new poses, the poses to marginalise)."""
-        self._retiring: list[tuple[list[int], int | None]] = []
-        """(keys, anchor) retired since the last update."""
+        self._retiring: list[tuple[list[int], int | None, int | None]] = []
+        """(keys, anchor, end) retired since the last update."""
         self._round = 0
         """Updates so far that had retirements."""
-        self._waiting: deque[tuple[int, list[int], int | None]] = deque()
-        """Retired (round, keys, anchor) not yet marginalised, oldest first."""
+        self._waiting: deque[tuple[int, list[int], int | None, int | None]] = deque()
+        """Retired (round, keys, anchor, end) not yet marginalised, oldest first."""
         self._retired: list[RetiredPoses] = []
         self._retired_first: list[int] = []
         """The first key of each of ``_retired``, both in this order (the keys of one are a run of
@@ -158,13 +186,17 @@ class PoseGraph:
                   np.full(ROT_DOF, self.cfg.fallback_sigma_trans_m)]
         return np.diag(s ** 2)
 
-    def retire(self, keys, anchor: int | None) -> None:
+    def retire(self, keys, anchor: int | None, end: int | None = None) -> None:
         """No new edge will reach the poses ``keys`` (the frames between two keyframes, or a keyframe
         no loop can match any more): they are marginalised ``marginalise_after_keyframes`` updates
         with retirements later and kept relative to ``anchor`` (a pose retired later than they are,
-        if ever: their keyframe; None = the world: kept as they are then)."""
+        if ever: their keyframe; None = the world: kept as they are then) and, given ``end`` (the
+        keyframe after them; needs an ``anchor`` before them), to it too (:meth:`RetiredPoses.pose`)."""
         if self.cfg.marginalise_after_keyframes is not None and len(keys):
-            self._retiring.append(([int(k) for k in keys], None if anchor is None else int(anchor)))
+            keys = [int(k) for k in keys]
+            if end is not None and (anchor is None or not anchor < min(keys) <= max(keys) < end):
+                raise ValueError(f"retire: the poses {keys[0]}…{keys[-1]} are not between {anchor} and {end}")
+            self._retiring.append((keys, None if anchor is None else int(anchor), None if end is None else int(end)))
 
     def update(self) -> None:
         """Run one ISAM2 update with the factors and values added since the last one (they are
@@ -176,15 +208,15 @@ class PoseGraph:
         self._graph, self._values, self._stamps, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}, None
         if self._retiring:
             self._round += 1
-            self._waiting.extend((self._round, keys, anchor) for keys, anchor in self._retiring)
+            self._waiting.extend((self._round, *group) for group in self._retiring)
             self._retiring = []
         kept = []
         lag = self.cfg.marginalise_after_keyframes
         if self._waiting and lag is not None and self._waiting[0][0] <= self._round - lag:
             # one group per update: the smoother's marginalisation failed ("no clique in the Bayes
             # tree") on a rendered run when a keyframe and another keyframe's frames left together
-            _, keys, anchor = self._waiting.popleft()
-            kept.append(self._as_retired(keys, anchor))
+            _, keys, anchor, end = self._waiting.popleft()
+            kept.append(self._as_retired(keys, anchor, end))
             stamps.update(dict.fromkeys(keys, LEAVE))
         self._isam.update(graph, values, stamps)
         for r in kept:
@@ -194,11 +226,13 @@ class PoseGraph:
             self._retired_first.insert(i, int(r.keys[0]))
             self.num_marginalised += len(r.keys)
 
-    def _as_retired(self, keys: list[int], anchor: int | None) -> RetiredPoses:
-        """The poses ``keys`` relative to ``anchor`` as they are now."""
+    def _as_retired(self, keys: list[int], anchor: int | None, end: int | None = None) -> RetiredPoses:
+        """The poses ``keys`` relative to ``anchor`` (and ``end``) as they are now."""
+        poses = self.poses(keys)
         T_anchor_world = np.eye(4) if anchor is None else np.linalg.inv(self.pose(anchor))
-        rel = np.stack([(T_anchor_world @ self.pose(k))[:3] for k in keys])
-        return RetiredPoses(anchor, np.asarray(keys, dtype=np.int64), rel)
+        rel_end = None if end is None else np.linalg.inv(self.pose(end)) @ poses
+        return RetiredPoses(anchor, np.asarray(keys, dtype=np.int64), (T_anchor_world @ poses)[:, :3], end,
+                            None if rel_end is None else rel_end[:, :3])
 
     def _current(self):
         if self._estimate is None:
@@ -214,7 +248,8 @@ class PoseGraph:
         r = self._retired_of(key)
         if r is None:
             raise KeyError(f"the pose graph has no pose {key}")
-        return r.relative(key) if r.anchor is None else pose_of(r.anchor) @ r.relative(key)
+        return r.pose(key, np.eye(4) if r.anchor is None else pose_of(r.anchor),
+                      None if r.end is None else pose_of(r.end))
 
     def pose(self, key: int) -> np.ndarray:
         """Current estimate of one pose, T_world_cam (4, 4)."""

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from omnivo.geometry.poses import exp_so3, invert, make_pose, relative
+from omnivo.geometry.poses import exp_so3, invert, log_so3, make_pose, relative
 from omnivo.vo.config import PoseGraphConfig
 from omnivo.vo.pose_graph import PoseGraph
 
@@ -80,11 +80,12 @@ class TestPoseGraph:
 KF_EVERY = 5
 
 
-def tracker_like(graph, rng, gt, start=0, stop=None, loop=None, keep_keyframes=None):
+def tracker_like(graph, rng, gt, start=0, stop=None, loop=None, keep_keyframes=None, blend=False):
     """Fill ``graph`` as the tracker does: a keyframe every KF_EVERY frames; each frame an edge from
     its keyframe and one from the previous frame; a keyframe also edges from the two keyframes before;
-    the frames between two keyframes retired at the later one, and with ``keep_keyframes`` the
-    keyframe that many keyframes back too.  loop: (a, b, T_a_b) added at frame b."""
+    the frames between two keyframes retired at the later one (``blend``: with it as their ``end``,
+    as the tracker does), and with ``keep_keyframes`` the keyframe that many keyframes back too.
+    loop: (a, b, T_a_b) added at frame b."""
     stop = len(gt) if stop is None else stop
     for k in range(start, stop):
         kf = KF_EVERY * (k // KF_EVERY) if k % KF_EVERY else k - KF_EVERY
@@ -99,7 +100,7 @@ def tracker_like(graph, rng, gt, start=0, stop=None, loop=None, keep_keyframes=N
                 for old in (kf - KF_EVERY, kf - 2 * KF_EVERY):
                     if old >= 0:
                         graph.add_edge(old, k, noisy(rng, relative(gt[old], gt[k])), COV)
-                graph.retire(list(range(kf + 1, k)), kf)
+                graph.retire(list(range(kf + 1, k)), kf, k if blend else None)
                 if keep_keyframes is not None and k - keep_keyframes * KF_EVERY >= 0:
                     graph.retire([k - keep_keyframes * KF_EVERY], None)
             if loop is not None and k == loop[1]:
@@ -110,10 +111,10 @@ def tracker_like(graph, rng, gt, start=0, stop=None, loop=None, keep_keyframes=N
 class TestRetire:
     N = 120
 
-    def graphs(self, lag, loop=None, keep_keyframes=None):
+    def graphs(self, lag, loop=None, keep_keyframes=None, blend=False):
         gt = trajectory(np.random.default_rng(3), self.N)
         g = PoseGraph(PoseGraphConfig(marginalise_after_keyframes=lag))
-        tracker_like(g, np.random.default_rng(4), gt, loop=loop, keep_keyframes=keep_keyframes)
+        tracker_like(g, np.random.default_rng(4), gt, loop=loop, keep_keyframes=keep_keyframes, blend=blend)
         return gt, g
 
     def test_no_loop_trajectory_as_with_every_frame_kept(self):
@@ -148,6 +149,46 @@ class TestRetire:
         # a retired pose is its keyframe's times the relative pose it left with
         kf = KF_EVERY * (k // KF_EVERY)
         np.testing.assert_allclose(invert(b[kf]) @ b[k], invert(c[kf]) @ c[k], atol=1e-3)
+
+    def test_frames_between_keyframes_blend_both_keyframes_corrections(self):
+        """With the later keyframe as ``end``, a retired frame takes its share of both keyframes' later
+        corrections (w = its place between them), and the bounded graph stays near the graph with every
+        pose kept. (That it helps is measured on renders, not here: with these edges, the kept graph's
+        frames follow their keyframe about as closely as the blend — README, Long runs.)"""
+        loop_at = self.N - KF_EVERY
+        gt = trajectory(np.random.default_rng(3), self.N)
+        T_loop = relative(gt[10], gt[loop_at]) @ make_pose(exp_so3([0.0, 0.05, 0.0]), [0.3, 0.0, 0.0])
+        _, kept = self.graphs(None, loop=(10, loop_at, T_loop))
+        _, rigid = self.graphs(2, loop=(10, loop_at, T_loop))
+        _, blended = self.graphs(2, loop=(10, loop_at, T_loop), blend=True)
+        _, no_loop = self.graphs(2, blend=True)
+        a, r, b, c = (g.poses(range(self.N)) for g in (kept, rigid, blended, no_loop))
+        moved = np.linalg.norm(b[:, :3, 3] - c[:, :3, 3], axis=1)
+        assert np.linalg.norm(a[:, :3, 3] - b[:, :3, 3], axis=1).max() < 0.1 * moved.max()
+        assert not np.allclose(b, r, atol=1e-3)  # the blend is not the rigid following
+        # the correction of a retired frame between keyframes kf and kf + KF_EVERY is theirs, blended
+        kf = loop_at - 4 * KF_EVERY
+        corr = [invert(c[i]) @ b[i] for i in range(kf, kf + KF_EVERY + 1)]
+        for j in range(1, KF_EVERY):
+            w = j / KF_EVERY
+            expected = (1 - w) * (b[kf][:3, 3] - c[kf][:3, 3]) + w * (b[kf + KF_EVERY][:3, 3] - c[kf + KF_EVERY][:3, 3])
+            # the frame's own motion rotated by the blended correction: within 3 mm of the linear blend
+            assert np.linalg.norm((b[kf + j][:3, 3] - c[kf + j][:3, 3]) - expected) < 3e-3
+            angle = np.linalg.norm(log_so3(corr[j][:3, :3]))
+            ends = [np.linalg.norm(log_so3(corr[0][:3, :3])), np.linalg.norm(log_so3(corr[-1][:3, :3]))]
+            assert min(ends) - 1e-4 <= angle <= max(ends) + 1e-4
+        # without a loop, at the default lag, as with every frame kept (measured 0.12 mm, as rigidly)
+        _, kept_no_loop = self.graphs(None)
+        _, default = self.graphs(PoseGraphConfig().marginalise_after_keyframes, blend=True)
+        d = kept_no_loop.poses(range(self.N))[:, :3, 3] - default.poses(range(self.N))[:, :3, 3]
+        assert np.abs(d).max() < 0.02 * SIG_T
+
+    def test_end_must_follow_the_retired_poses(self):
+        g = PoseGraph(PoseGraphConfig())
+        with pytest.raises(ValueError, match="not between 5 and 3"):
+            g.retire([6, 7], 5, 3)
+        with pytest.raises(ValueError, match="not between None and 9"):
+            g.retire([6, 7], None, 9)
 
     def test_retired_keyframes_bound_the_graph_and_stay_where_they_were(self):
         lag = PoseGraphConfig().marginalise_after_keyframes
