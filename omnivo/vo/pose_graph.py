@@ -219,6 +219,7 @@ class PoseGraph:
             kept.append(self._as_retired(keys, anchor, end))
             stamps.update(dict.fromkeys(keys, LEAVE))
         self._isam.update(graph, values, stamps)
+        self._estimate = None  # _as_retired read the estimate before this update
         for r in kept:
             self._live.difference_update(r.keys.tolist())
             i = bisect.bisect(self._retired_first, int(r.keys[0]))

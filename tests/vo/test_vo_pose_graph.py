@@ -183,6 +183,19 @@ class TestRetire:
         d = kept_no_loop.poses(range(self.N))[:, :3, 3] - default.poses(range(self.N))[:, :3, 3]
         assert np.abs(d).max() < 0.02 * SIG_T
 
+    def test_poses_after_an_update_that_marginalised_are_current(self):
+        """``poses`` right after an update that marginalised a group has the update's new pose and the
+        same estimates as ``pose`` (the retirement reads the estimate before the update)."""
+        gt = trajectory(np.random.default_rng(3), 40)
+        g = PoseGraph(PoseGraphConfig(marginalise_after_keyframes=1))
+        marginalised = 0
+        for stop in range(1, 40):
+            tracker_like(g, np.random.default_rng(stop), gt, start=stop - 1, stop=stop, blend=True)
+            if g.num_marginalised > marginalised:
+                marginalised = g.num_marginalised
+                np.testing.assert_allclose(g.poses(range(stop)), np.stack([g.pose(k) for k in range(stop)]), atol=1e-9)
+        assert marginalised > 0
+
     def test_end_must_follow_the_retired_poses(self):
         g = PoseGraph(PoseGraphConfig())
         with pytest.raises(ValueError, match="not between 5 and 3"):
