@@ -17,10 +17,9 @@ part of the Bayes tree, so that it is a leaf for ``ISAM2.marginalizeLeaves``; it
 a linear factor on the poses around it).  From then on a retired pose is its anchor's estimate times
 the relative pose it had just before (12 floats); a frame between two keyframes (``end``: the later
 one) is that of both, blended by its place between them (:meth:`RetiredPoses.pose`), so that a later
-correction (a loop) bends the path between them as the graph with every pose kept does, instead of
-moving the frames rigidly with the earlier keyframe (which added 10 % to the RTE and ATE of a two-lap
-render with loop closure: 2.28 → 2.50 mm, 2.24 → 2.47 cm); a retired keyframe (anchored to the world)
-stays where it was.
+correction (a loop) bends the path between them, instead of moving the frames rigidly with the
+earlier keyframe (on a two-lap render with loop closure: RTE 2.50 mm rigidly, 2.37 mm blended, 2.28 mm
+with every pose kept); a retired keyframe (anchored to the world) stays where it was.
 """
 
 from __future__ import annotations
