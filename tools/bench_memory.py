@@ -142,7 +142,8 @@ def graph_only(args) -> dict:
     """RSS of a pose graph alone at the checkpoints (in the child process): the tracker's graph of a
     chain, a keyframe every :data:`KEYFRAME_EVERY` frames (each frame an edge from its keyframe and
     one from the previous frame, a keyframe two more from the keyframes before; the frames between
-    two keyframes retired at the later one, and the keyframe that leaves the last three: loop
+    two keyframes retired at the later one (with it as their ``end``, as the tracker does), and the
+    keyframe that leaves the last three: loop
     closure off), an ISAM2 update per frame."""
     import numpy as np
 
@@ -166,7 +167,7 @@ def graph_only(args) -> dict:
         if k % KEYFRAME_EVERY == 0:
             for old in sorted(keyframes)[-EXTRA_EDGES - 1:-1]:
                 graph.add_edge(old, k, np.linalg.inv(keyframes[old]) @ T, cov)
-            graph.retire(range(kf + 1, k), kf)
+            graph.retire(range(kf + 1, k), kf, k)
             keyframes[k] = T
             if len(keyframes) > EXTRA_EDGES + 1:  # the keyframe no edge reaches any more (loops off)
                 oldest = min(keyframes)
