@@ -228,7 +228,7 @@ class PoseGraph:
 
     def _as_retired(self, keys: list[int], anchor: int | None, end: int | None = None) -> RetiredPoses:
         """The poses ``keys`` relative to ``anchor`` (and ``end``) as they are now."""
-        poses = self.poses(keys)
+        poses = np.stack([self.pose(k) for k in keys])  # not poses(): its full estimate costs O(graph)
         T_anchor_world = np.eye(4) if anchor is None else np.linalg.inv(self.pose(anchor))
         rel_end = None if end is None else np.linalg.inv(self.pose(end)) @ poses
         return RetiredPoses(anchor, np.asarray(keys, dtype=np.int64), (T_anchor_world @ poses)[:, :3], end,
