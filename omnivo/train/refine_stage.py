@@ -60,10 +60,12 @@ def data_config(section: Mapping[str, Any] | None, where: str) -> RefineDataConf
     return cfg
 
 
-def refine_batch(model: RefineNet, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, torch.Tensor]:
-    """(refined disparity, log σ) of a batch of pool samples (crops: no seam wrap)."""
+def refine_batch(model: RefineNet, batch: dict[str, torch.Tensor], full_sphere: bool = False
+                 ) -> tuple[torch.Tensor, torch.Tensor]:
+    """(refined disparity, log σ) of a batch of pool samples (crops: no seam wrap; whole 360° images:
+    ``full_sphere``)."""
     return model.refine(batch["bottom"], batch["top"], batch["disparity"], batch["valid"], batch["sigma"],
-                        batch["evidence"], batch["theta"], normals=batch.get("normals"))
+                        batch["evidence"], batch["theta"], full_sphere, normals=batch.get("normals"))
 
 
 def laplace_nll(disparity: torch.Tensor, log_sigma: torch.Tensor, gt: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -122,9 +124,7 @@ def evaluate_refine(model: RefineNet, loader, device: torch.device) -> dict[str,
     for batch in loader:
         batch = {k: v.to(device) for k, v in batch.items()}
         start = time.perf_counter()
-        disparity, log_sigma = model.refine(batch["bottom"], batch["top"], batch["disparity"], batch["valid"],
-                                            batch["sigma"], batch["evidence"], batch["theta"], full_sphere=True,
-                                            normals=batch.get("normals"))
+        disparity, log_sigma = refine_batch(model, batch, full_sphere=True)
         seconds += time.perf_counter() - start
         for i in range(disparity.shape[0]):
             gt = batch["gt_disparity"][i, 0].float().cpu().numpy()

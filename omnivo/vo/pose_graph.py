@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..geometry.poses import exp_so3, log_so3
+from ..geometry.poses import exp_so3, log_so3, make_pose
 from .config import PoseGraphConfig
 
 ROT_DOF = 3
@@ -78,29 +78,21 @@ class RetiredPoses:
     T_end_key: np.ndarray | None = None
     """(n, 3, 4) the relative poses to ``end``."""
 
-    def relative(self, key: int) -> np.ndarray:
-        """T_anchor_key (4, 4) of one of ``keys``."""
-        return _homogeneous(self.T_anchor_key[int(np.searchsorted(self.keys, key))])
-
     def pose(self, key: int, T_world_anchor: np.ndarray, T_world_end: np.ndarray | None) -> np.ndarray:
         """T_world_key (4, 4) of one of ``keys`` from its anchors' poses (T_world_anchor: identity for the
         world).  With an ``end``: the two estimates T_world_anchor · T_anchor_key and T_world_end ·
         T_end_key (equal when retired), blended with the weight w = (key − anchor) / (end − anchor) of
         the end: rotation along the geodesic, translation linearly."""
         i = int(np.searchsorted(self.keys, key))
-        T_a = T_world_anchor @ _homogeneous(self.T_anchor_key[i])
-        if self.end is None or T_world_end is None:
+        T_a = T_world_anchor @ make_pose(self.T_anchor_key[i, :, :3], self.T_anchor_key[i, :, 3])
+        if self.end is None:
             return T_a
-        T_b = T_world_end @ _homogeneous(self.T_end_key[i])
+        T_b = T_world_end @ make_pose(self.T_end_key[i, :, :3], self.T_end_key[i, :, 3])
         w = (key - self.anchor) / (self.end - self.anchor)
         out = T_a.copy()
         out[:3, :3] = T_a[:3, :3] @ exp_so3(w * log_so3(T_a[:3, :3].T @ T_b[:3, :3]))
         out[:3, 3] = (1.0 - w) * T_a[:3, 3] + w * T_b[:3, 3]
         return out
-
-
-def _homogeneous(top: np.ndarray) -> np.ndarray:
-    return np.vstack([top, [0.0, 0.0, 0.0, 1.0]])
 
 
 class PoseGraph:
@@ -204,7 +196,7 @@ class PoseGraph:
         import gtsam
 
         graph, values, stamps = self._graph, self._values, self._stamps
-        self._graph, self._values, self._stamps, self._estimate = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}, None
+        self._graph, self._values, self._stamps = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
         if self._retiring:
             self._round += 1
             self._waiting.extend((self._round, *group) for group in self._retiring)
@@ -217,8 +209,10 @@ class PoseGraph:
             _, keys, anchor, end = self._waiting.popleft()
             kept.append(self._as_retired(keys, anchor, end))
             stamps.update(dict.fromkeys(keys, LEAVE))
-        self._isam.update(graph, values, stamps)
-        self._estimate = None  # _as_retired read the estimate before this update
+        try:
+            self._isam.update(graph, values, stamps)
+        finally:
+            self._estimate = None  # the cached estimate was the one before this update
         for r in kept:
             self._live.difference_update(r.keys.tolist())
             i = bisect.bisect(self._retired_first, int(r.keys[0]))

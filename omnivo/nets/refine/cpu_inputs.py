@@ -14,11 +14,11 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from omnivo.errors import ConfigError
 from omnivo.geometry.resample import index_grid
 
 from .config import NORMAL_PRIOR_CHANNELS, RefineConfig
-from .inputs import DISPARITY_NORM_PX, INVALID_SIGMA_PX, disparity_scale
+from .inputs import DISPARITY_NORM_PX, INVALID_SIGMA_PX, disparity_scale, require_normals
+from .model import input_channels
 
 SPACE_TO_DEPTH = 4
 """Half-resolution channels per full-resolution image channel (2 × 2 pixels)."""
@@ -55,9 +55,7 @@ def build_inputs_cpu(cfg: RefineConfig, grey_bottom: np.ndarray, grey_top: np.nd
     hh, hw = h // 2, w // 2
     scale = disparity_scale(cfg, h)
     offsets = (0.0, *(k * scale for k in cfg.cost_offsets))
-    prior = NORMAL_PRIOR_CHANNELS if cfg.normal_prior else 0
-    channels = SPACE_TO_DEPTH * (2 + len(offsets)) + 3 + cfg.evidence_channels + prior + 2
-    x = np.empty((channels, hh, hw), np.float32)
+    x = np.empty((input_channels(cfg), hh, hw), np.float32)
     map_x, map_y = index_grid(h, w)
     c = 0
 
@@ -78,9 +76,8 @@ def build_inputs_cpu(cfg: RefineConfig, grey_bottom: np.ndarray, grey_top: np.nd
               np.log(sig / np.float32(scale))):
         _mean_2x2(a.astype(np.float32, copy=False), x[c])
         c += 1
-    if prior and normals is None:
-        raise ConfigError("this refine model takes the normal prior (model.normal_prior): no normals given")
-    prior_maps = [] if not prior else normals[:prior]
+    require_normals(cfg, normals)
+    prior_maps = normals[:NORMAL_PRIOR_CHANNELS] if cfg.normal_prior else []
     for a in [*evidence[:cfg.evidence_channels], *prior_maps]:
         _mean_2x2(a, x[c])
         c += 1

@@ -68,6 +68,13 @@ def disparity_scale(cfg: RefineConfig, height: int) -> float:
     return height / cfg.ref_height
 
 
+def require_normals(cfg: RefineConfig, normals) -> None:
+    """ConfigError when ``cfg`` takes the normal prior and no ``normals`` are given (both builders)."""
+    if cfg.normal_prior and normals is None:
+        raise ConfigError("this refine model takes the normal prior (model.normal_prior): no normals given "
+                          "(to train it: a pool made with tools/refine_pool.py --normals)")
+
+
 def build_inputs(cfg: RefineConfig, bottom, top, disparity, valid, sigma, evidence, theta, normals=None) -> torch.Tensor:
     """(B, input_channels(cfg), H/2, W/2) network input at half resolution (module docstring for the
     arguments; H and W even): the full-resolution grey bottom image, the grey top image warped by
@@ -84,10 +91,8 @@ def build_inputs(cfg: RefineConfig, bottom, top, disparity, valid, sigma, eviden
                                 torch.log(sig / scale)], dim=1))]
     if cfg.evidence_channels:
         maps.append(mean_2x2(evidence[:, :cfg.evidence_channels]))
+    require_normals(cfg, normals)
     if cfg.normal_prior:
-        if normals is None:
-            raise ConfigError("this refine model takes the normal prior (model.normal_prior): no normals given "
-                              "(a training pool made with tools/refine_pool.py --normals)")
         maps.append(mean_2x2(normals))
     maps = torch.cat(maps, dim=1)
     theta = F.avg_pool2d(theta, (2, 1))
