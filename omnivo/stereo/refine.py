@@ -105,7 +105,7 @@ class RefineMatcher(StereoMatcher):
             if self._model.cfg.normal_prior:
                 from omnivo.nets.normal.inference import load_normal_estimator
 
-                self._normal_model = load_normal_estimator(None, device).eval()
+                self._normal_model = load_normal_estimator(None, device)
         return self._model
 
     def build_tables(self, rig: RigGeometry) -> RefineTables:
