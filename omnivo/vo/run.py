@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Protocol
 
 import numpy as np
+from tqdm import tqdm
 
 import omnivo.stereo
 from omnivo.config import from_dict
@@ -304,8 +305,6 @@ def _track_all(job: _Job, progress: bool, prefetch: bool, observer: RunObserver 
     ``pipeline.stereo_workers`` threads (:meth:`~omnivo.vo.config.PipelineConfig.workers`); a backend
     with ``overlaps_tracking`` False (it keeps every core busy itself) computes it in this thread.
     """
-    from tqdm import tqdm
-
     overlap = prefetch and getattr(job.vo.stereo, "overlaps_tracking", True)
     count = max(job.frames - job.start, 0)
     stereo_of = job.vo.stereo_functions(job.vo.cfg.pipeline.workers(job.vo.rig.width) if overlap else 1)

@@ -7,8 +7,11 @@ current one (three stages in a pipeline; image decoding and OpenCV release the G
 work).  Given several stereo functions (``vo.stereo_functions(k)``: each with its own backend
 instance), k stereo threads compute the next k frames at once, frame i with function i mod k, and
 the frames still come in order: at 1024×512 a frame's stereo costs about twice its tracking, so
-one stereo thread alone left a core half idle.  The reader stays :data:`READ_AHEAD` frames ahead of
-the stereo threads, so at most k + 1 + :data:`READ_AHEAD` frames are alive.  Without ``overlap``
+one stereo thread alone left a core half idle.  Each stereo thread may run up to :data:`STEREO_AHEAD`
+frames ahead of the consumer, so that it keeps working through the tracker's long frames (a new
+keyframe's extra alignments) instead of waiting beside an idle core; the reader stays
+:data:`READ_AHEAD` frames ahead of the stereo threads, so at most k · :data:`STEREO_AHEAD` + 1 +
+:data:`READ_AHEAD` frames are alive.  Without ``overlap``
 (a backend that keeps every core busy itself) the stereo is computed in the consumer's thread,
 between the reads.  Close the generator (``contextlib.closing``) so that its threads finish when
 the consumer stops early.
@@ -28,7 +31,7 @@ from __future__ import annotations
 import time
 from collections.abc import Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass
 from typing import Any, Callable, Iterator
 
@@ -39,6 +42,11 @@ from omnivo.stereo import StereoResult
 READ_AHEAD = 1
 """Frames read by the reader thread beyond those whose stereo is being computed (so that a stereo
 thread's next frame is ready when it is free)."""
+
+STEREO_AHEAD = 4
+"""Frames each stereo thread may compute ahead of the consumer (its queue; 1 = only the next).  A
+new keyframe's tracking takes several frames' time, during which a thread with a queue of one
+waits beside an idle core."""
 
 READER_THREAD_NAME = "omnivo-read"
 STEREO_THREAD_NAME = "omnivo-stereo"
@@ -106,28 +114,30 @@ def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult] | Sequence[
             yield _stereo(functions[0], *_read(seq[i]))
         return
     workers = len(functions) if overlap else 0
-    ahead = max(workers, 1) + READ_AHEAD  # frames read (or being read) beyond the consumer's (who computes
+    queued = workers * STEREO_AHEAD  # frames whose stereo is computed (or queued) ahead of the consumer
+    ahead = max(queued, 1) + READ_AHEAD  # frames read (or being read) beyond the consumer's (who computes
     # the stereo itself without overlap)
     reads: dict[int, Future] = {}
     stereo: dict[int, Future] = {}
 
     def start_stereo(j: int) -> None:
-        if j < n:
-            stereo[j] = pool.submit(_stereo_of_read, functions[j % workers], reads.pop(j))
+        if j < n:  # function j mod k runs in its own thread: one call at a time, in frame order
+            stereo[j] = pools[j % workers].submit(_stereo_of_read, functions[j % workers], reads.pop(j))
 
-    with ThreadPoolExecutor(1, READER_THREAD_NAME) as readers, \
-            ThreadPoolExecutor(max(workers, 1), STEREO_THREAD_NAME) as pool, \
-            _opencv_threads(PIPELINE_OPENCV_THREADS if overlap else cv2.getNumThreads()):
+    with ExitStack() as stack:
+        readers = stack.enter_context(ThreadPoolExecutor(1, READER_THREAD_NAME))
+        pools = [stack.enter_context(ThreadPoolExecutor(1, f"{STEREO_THREAD_NAME}-{k}")) for k in range(workers)]
+        stack.enter_context(_opencv_threads(PIPELINE_OPENCV_THREADS if overlap else cv2.getNumThreads()))
         try:
             reads.update((j, readers.submit(_read, seq[j])) for j in range(min(ahead, n)))
-            for j in range(workers):
+            for j in range(queued):
                 start_stereo(j)
             for i in range(n):
                 if i + ahead < n:
                     reads[i + ahead] = readers.submit(_read, seq[i + ahead])
                 if overlap:
                     item = stereo.pop(i).result()
-                    start_stereo(i + workers)  # its function (i + workers) mod k was frame i's
+                    start_stereo(i + queued)  # its function (i + queued) mod k was frame i's
                 else:
                     item = _stereo(functions[0], *reads.pop(i).result())
                 yield item

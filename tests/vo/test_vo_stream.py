@@ -5,7 +5,7 @@ from contextlib import closing
 
 import pytest
 
-from omnivo.vo.stream import READ_AHEAD, READER_THREAD_NAME, STEREO_THREAD_NAME, read_ahead
+from omnivo.vo.stream import READ_AHEAD, READER_THREAD_NAME, STEREO_AHEAD, STEREO_THREAD_NAME, read_ahead
 
 WAIT_S = 30.0
 """Longest wait for another thread's event (a deadlock fails the test instead of hanging it)."""
@@ -80,6 +80,24 @@ class TestReadAhead:
 
         assert [item.stereo for item in read_ahead(Seq(6), 6, [even, odd])] == list(range(6))
 
+    @pytest.mark.parametrize("workers", [1, 2])
+    def test_stereo_runs_ahead_while_the_consumer_is_busy(self, workers):
+        """While the consumer still holds frame 0 (a long keyframe), each stereo thread computes its
+        next STEREO_AHEAD frames: frame workers · STEREO_AHEAD is computed before frame 1 is taken."""
+        last = workers * STEREO_AHEAD
+        done = threading.Event()
+
+        def stereo(frame):
+            if frame.index == last:
+                done.set()
+            return frame.index
+
+        frames = read_ahead(Seq(3 * last), 3 * last, [stereo] * workers)
+        with closing(frames):
+            assert next(frames).stereo == 0
+            assert done.wait(WAIT_S), f"frame {last} was not computed while the consumer held frame 0"
+            assert [item.stereo for item in frames] == list(range(1, 3 * last))
+
     def test_a_single_function_and_no_overlap_use_it_alone(self):
         f = Recorder()
         assert [item.stereo[1] for item in read_ahead(Seq(4), 4, f)] == [0, 1, 2, 3]
@@ -91,7 +109,7 @@ class TestReadAhead:
     def test_reads_stay_bounded_ahead_of_the_consumer(self, workers):
         seq = Seq(20)
         for item in read_ahead(seq, 20, [Recorder() for _ in range(workers)]):
-            assert max(seq.reads) <= item.frame.index + workers + READ_AHEAD
+            assert max(seq.reads) <= item.frame.index + workers * STEREO_AHEAD + READ_AHEAD
 
     @pytest.mark.parametrize("workers", [1, 2])
     def test_closing_early_stops_every_thread(self, workers):
@@ -109,7 +127,7 @@ class TestReadAhead:
             assert len(pipeline_threads()) >= 2  # the reader and a stereo thread
             threading.Timer(0.05, release.set).start()
         assert first.frame.index == 0 and pipeline_threads() == []
-        assert max(seq.reads) <= workers + READ_AHEAD  # nothing read beyond the read-ahead
+        assert max(seq.reads) <= workers * STEREO_AHEAD + READ_AHEAD  # nothing read beyond the read-ahead
 
     def test_an_error_in_a_stereo_thread_reaches_the_consumer_and_stops_the_threads(self):
         def failing(frame):
