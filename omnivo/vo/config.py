@@ -234,6 +234,18 @@ class PoseGraphConfig:
     their keyframe (or where they were), so the graph stays bounded (None = keep every pose a graph
     variable).  It changes the trajectory a little (300 frames of an outdoor render: up to 0.64 mm;
     retiring frames only, after 1 keyframe up to 21 mm, 4: 4 mm, 10: 0.09 mm, 20: 0.6 mm)."""
+    final_batch: bool | None = None
+    """At the end of ``omnivo run``, optimise every pose and edge of the run in one graph
+    (Levenberg-Marquardt from the incremental estimate, :mod:`omnivo.vo.final_batch`) and write that
+    trajectory and map: True, False, or None = when the run closed a loop (on six revisiting renders with
+    loops: ATE −1 to −11 %, RTE −12 to +6 %; where no loop closed, the batch of the chain moved ATE by −8
+    to +10 %, so such a run keeps its incremental result)."""
+    final_batch_max_iterations: int = 100
+    """Most Levenberg-Marquardt iterations of the final batch."""
+
+    def __post_init__(self):
+        if self.final_batch_max_iterations < 1:
+            raise ConfigError("pose_graph.final_batch_max_iterations: must be ≥ 1")
 
 
 @dataclass

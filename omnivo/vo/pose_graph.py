@@ -143,22 +143,37 @@ class PoseGraph:
         self._live.add(key)
         self._stamps[key] = KEEP
         if prior:
-            sigmas = np.full(2 * ROT_DOF, self.cfg.prior_sigma)
-            self._graph.add(gtsam.PriorFactorPose3(key, pose, gtsam.noiseModel.Diagonal.Sigmas(sigmas)))
+            self._graph.add(self.prior_factor(key, T_world_cam_init))
 
-    def add_edge(self, key_a: int, key_b: int, T_a_b: np.ndarray, covariance: np.ndarray,
-                 robust: bool = True) -> None:
-        """Add ``BetweenFactorPose3(a, b, T_a_b)`` with covariance (6, 6) (conditioned, robust kernel);
-        an edge with a non-finite covariance is skipped."""
+    def prior_factor(self, key: int, T_world_cam: np.ndarray):
+        """The factor pinning the first pose (``prior_sigma``)."""
+        import gtsam
+
+        sigmas = np.full(2 * ROT_DOF, self.cfg.prior_sigma)
+        return gtsam.PriorFactorPose3(key, gtsam.Pose3(np.asarray(T_world_cam, dtype=np.float64)),
+                                      gtsam.noiseModel.Diagonal.Sigmas(sigmas))
+
+    def between_factor(self, key_a: int, key_b: int, T_a_b: np.ndarray, covariance: np.ndarray,
+                       robust: bool = True):
+        """``BetweenFactorPose3(a, b, T_a_b)`` with covariance (6, 6) (conditioned, robust kernel);
+        None for a non-finite covariance."""
         import gtsam
 
         cov = self.conditioned(covariance)
         if cov is None:
-            return
+            return None
         noise = _noise_from_covariance(cov)
         if robust:
             noise = _robust(noise, self.cfg.robust_kernel, self.cfg.robust_scale)
-        self._graph.add(gtsam.BetweenFactorPose3(key_a, key_b, gtsam.Pose3(np.asarray(T_a_b, float)), noise))
+        return gtsam.BetweenFactorPose3(key_a, key_b, gtsam.Pose3(np.asarray(T_a_b, float)), noise)
+
+    def add_edge(self, key_a: int, key_b: int, T_a_b: np.ndarray, covariance: np.ndarray,
+                 robust: bool = True) -> None:
+        """Add :meth:`between_factor`; an edge with a non-finite covariance is skipped."""
+        factor = self.between_factor(key_a, key_b, T_a_b, covariance, robust)
+        if factor is None:
+            return
+        self._graph.add(factor)
         self.num_edges += 1
 
     def conditioned(self, covariance: np.ndarray) -> np.ndarray | None:

@@ -48,6 +48,7 @@ from omnivo.mapping.tsdf import TsdfMap, write_map
 from omnivo.versions import versions
 
 from .config import OdometryConfig, load_config
+from .final_batch import BatchResult, optimise_log
 from .graph_log import LoggedPoseGraph, replay
 from .loops import LoopClosure
 from .odometry import FrameResult, Odometry, RunResult
@@ -274,8 +275,9 @@ def _run(job: _Job, progress: bool, observer: RunObserver | None, evaluate: bool
     t_track = time.perf_counter() - t0
     job.vo.graph.close()
     run = job.vo.finish()
+    batch = _final_batch(job, run) if failure is None else None
     run.timings.update(job.stage_totals)
-    summary = _write_outputs(job, run, t0, t_track, evaluate)
+    summary = _write_outputs(job, run, t0, t_track, evaluate, batch)
     if failure is None:
         job.saver.remove()
     if observer is not None:
@@ -344,7 +346,24 @@ def _track_one(job: _Job, item: StreamedFrame, live: LiveFiles, observer: RunObs
     job.saver.save(result.index, job.vo, live.frames_size(), job.stage_totals, job.loops)
 
 
-def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluate: bool) -> RunSummary:
+def _final_batch(job: _Job, run: RunResult) -> BatchResult | None:
+    """With ``pose_graph.final_batch`` (None: when the run closed a loop), the run's whole graph
+    optimised at once (:mod:`omnivo.vo.final_batch`); its poses replace ``run.poses``."""
+    cfg = job.cfg.pose_graph
+    closed = job.loops is not None and bool(job.loops.accepted)
+    wanted = closed if cfg.final_batch is None else cfg.final_batch
+    if not wanted or not len(run.indices):
+        return None
+    keys = run.indices.tolist()
+    batch = optimise_log(job.vo.graph.log_path, job.vo.graph, dict(zip(keys, run.poses)),
+                         cfg.final_batch_max_iterations)
+    run.poses = np.stack([batch.poses.get(k, T) for k, T in zip(keys, run.poses)])
+    run.timings["final_batch"] = batch.seconds
+    return batch
+
+
+def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluate: bool,
+                   batch: BatchResult | None = None) -> RunSummary:
     seq, cfg, out = job.seq, job.cfg, job.out
     mapper = None if job.failed else job.mapper
     files = {"frames": str(out / FRAMES_FILE)}
@@ -376,6 +395,7 @@ def _write_outputs(job: _Job, run: RunResult, t0: float, t_track: float, evaluat
         "tracking_s": round(t_track, 3), "wall_s": round(wall, 3), "tracking_fps": round(summary.tracking_fps, 3),
         "end_to_end_fps": round(summary.end_to_end_fps, 3), "evaluation_s": round(time.perf_counter() - t_eval, 3),
         "metrics": summary.metrics, "map": map_info, "map_metrics": map_metrics,
+        "final_batch": None if batch is None else batch.to_json(),
         "interrupted": job.interrupted, "error": job.error, "resumed_at_frame": job.start or None,
         "loops": [loop.to_json() for loop in summary.loops],
         "loop_closure": job.loops.summary() if job.loops is not None else None,

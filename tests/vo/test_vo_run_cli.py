@@ -50,6 +50,26 @@ class TestRun:
         assert run["map_metrics"]["completeness_visible"] > 0.15  # far walls: depth σ too large at 128 rows
         assert run["versions"]["omnivo"] and run["tracking_fps"] > 0
         assert run["loops"] == [] and run["loop_closure"] is None   # loop closure is off by default
+        assert run["final_batch"] is None  # … and so is the final batch (it follows loop closure)
+
+    def test_final_batch_writes_the_whole_graph_optimised(self, seq, full_run, tmp_path):
+        """``pose_graph.final_batch: true``: trajectory.tum holds the batch's poses (the same run's
+        incremental poses moved by less than a millimetre on this consistent sequence) and run.json
+        the batch's figures."""
+        cfg = tmp_path / "batch.yaml"
+        cfg.write_text("pose_graph: {final_batch: true}\n")
+        out = tmp_path / "o"
+        assert main(["run", str(seq), "--out", str(out), "--stereo", "gt", "--no-map", "--quiet",
+                     "--config", str(cfg)]) == 0
+        run = json.loads((out / "run.json").read_text())
+        batch = run["final_batch"]
+        assert batch["poses"] == FRAMES and batch["factors"] == 1 + run["edges"]
+        assert batch["error_after"] <= batch["error_before"] and batch["iterations"] >= 1
+        assert "final_batch" in run["timings_s"]
+        _, poses = read_tum(out / "trajectory.tum")
+        _, incremental = read_tum(full_run[1] / "trajectory.tum")
+        moved = np.linalg.norm(poses[:, :3, 3] - incremental[:, :3, 3], axis=1)
+        assert moved.max() < 1e-3 and not (out / "resume").exists()
 
     def test_prints_rte_rre_ate(self, seq, tmp_path, capsys):
         assert main(["run", str(seq), "--out", str(tmp_path / "o"), "--stereo", "gt", "--max-frames", "4",
