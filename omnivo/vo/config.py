@@ -238,8 +238,8 @@ class PoseGraphConfig:
     """At the end of ``omnivo run``, optimise every pose and edge of the run in one graph
     (Levenberg-Marquardt from the incremental estimate, :mod:`omnivo.vo.final_batch`) and write that
     trajectory and map: True, False, or None = when the run closed a loop (on six revisiting renders with
-    loops: ATE −1 to −11 %, RTE −12 to +6 %; where no loop closed, the batch of the chain moved ATE by −8
-    to +10 %, so such a run keeps its incremental result)."""
+    loops: ATE −1 to −9 %, RTE −12 to +6 %; where no loop closed, the batch of the chain moved ATE by −12
+    to +10 %, so such a run keeps its incremental result; README, Loop closure)."""
     final_batch_max_iterations: int = 100
     """Most Levenberg-Marquardt iterations of the final batch."""
 
