@@ -24,6 +24,7 @@ import copy
 import math
 import time
 from dataclasses import dataclass, field, replace
+from functools import lru_cache
 
 import cv2
 import numpy as np
@@ -267,10 +268,15 @@ def tangent(T_a: np.ndarray, T_b: np.ndarray) -> np.ndarray:
     return np.concatenate([log_so3(D[:3, :3]), D[:3, 3]])
 
 
+@lru_cache(maxsize=16)
 def chi2_threshold(probability: float, dof: int = POSE_DOF) -> float:
-    from scipy.stats import chi2
+    """The χ² value below which ``probability`` of the distribution lies (the gate's limit): twice the
+    inverse regularised lower incomplete gamma function at dof / 2.  Not ``scipy.stats.chi2.ppf``: that
+    import (0.47 s) stalled the tracker at the first verified loop; ``scipy.special`` is loaded already
+    (``scipy.spatial``)."""
+    from scipy.special import gammaincinv
 
-    return float(chi2.ppf(probability, dof))
+    return 2.0 * float(gammaincinv(0.5 * dof, probability))
 
 
 def gate(loop: LoopResult, T_pred: np.ndarray, cov_pred: np.ndarray, cfg: LoopConfig) -> LoopResult:

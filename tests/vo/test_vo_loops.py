@@ -3,6 +3,8 @@ verification, and end to end a two-lap walk (closes loops, lowers the error) and
 structure (perceptual aliasing: no loop may be accepted)."""
 
 import math
+import subprocess
+import sys
 import time
 from dataclasses import replace
 
@@ -58,6 +60,21 @@ class TestGate:
 
     def test_the_threshold_is_the_chi2_quantile_with_6_dof(self):
         assert chi2_threshold(0.999) == pytest.approx(22.458, abs=1e-3)
+
+    @pytest.mark.parametrize("dof", [1, 2, 3, 6, 7])
+    def test_the_threshold_is_scipy_stats_quantile(self, dof):
+        from scipy.stats import chi2
+
+        for p in (0.5, 0.9, 0.95, 0.99, 0.999, 0.9999):
+            assert chi2_threshold(p, dof) == pytest.approx(chi2.ppf(p, dof), rel=1e-9)
+
+    def test_the_gate_does_not_import_scipy_stats(self):
+        """Its 0.47 s import, at the first verified loop, stalled the tracker."""
+        code = ("import sys, numpy as np; from omnivo.vo.loops import gate, LoopResult; from omnivo.vo.config import "
+                "LoopConfig; r = LoopResult(0, 1, 1.0, 0.0, T_match_query=np.eye(4), covariance=np.eye(6) * 1e-4); "
+                "gate(r, np.eye(4), np.eye(6) * 1e-4, LoopConfig()); assert r.accepted; "
+                "assert 'scipy.stats' not in sys.modules")
+        subprocess.run([sys.executable, "-c", code], check=True)
 
 
 class TestCompound:
