@@ -6,8 +6,8 @@ its linearisation fixed, and a loop found later bends the path between two keyfr
 blend of :class:`~omnivo.vo.pose_graph.RetiredPoses`.  The log (:mod:`omnivo.vo.graph_log`, written
 for ``--resume``) holds every pose and edge of the run, so at the end all of them can be optimised
 together, relinearised as often as the optimiser needs: on the two-lap renders of the loop figures
-this lowers the ATE of the loop-closed runs by 1–9 %.  Memory and time grow with the run
-(36,000 poses and 72,000 edges: 16 s and under 300 MB), once, after the last frame.
+this lowers the ATE of the loop-closed runs by 1–9 %.  Memory and time grow with the run, once,
+after the last frame (36,000 poses and 72,000 edges, a 48 MB log: 12 s, the process at 400 MB).
 """
 
 from __future__ import annotations
