@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from omnivo.geometry.poses import exp_so3, make_pose  # noqa: E402
 from omnivo.vo.final_batch import optimise_log  # noqa: E402
+from omnivo.vo.graph_log import edge_record, pose_record  # noqa: E402
 from omnivo.vo.pose_graph import PoseGraph  # noqa: E402
 
 STEP = make_pose(exp_so3([0.0, 0.001, 0.0]), [0.02, 0.0, 0.0])
@@ -32,24 +33,20 @@ NOISE = 1e-3
 EDGES_BACK = (1, 2)
 
 
-def _floats(a: np.ndarray) -> list[float]:
-    return [float(x) for x in a.ravel()]
-
-
 def write_log(path: Path, poses: int, rng: np.random.Generator) -> dict[int, np.ndarray]:
-    """The log of a chain of ``poses`` poses → their logged ``T_world_cam``."""
-    cov = _floats(np.eye(6) * NOISE ** 2)
+    """The log of a chain of ``poses`` poses (the lines ``LoggedPoseGraph`` writes, without its graph:
+    the peak memory is the batch's) → their logged ``T_world_cam``."""
+    cov = np.eye(6) * NOISE ** 2
     T, out = np.eye(4), {}
     with open(path, "w", encoding="utf-8") as f:
         for i in range(poses):
             out[i] = T
-            f.write(json.dumps({"op": "pose", "key": i, "T": _floats(T), "prior": i == 0}) + "\n")
+            f.write(json.dumps(pose_record(i, T, prior=i == 0)) + "\n")
             for d in EDGES_BACK:
                 if i >= d:
                     noise = make_pose(exp_so3(rng.normal(size=3) * NOISE), rng.normal(size=3) * NOISE)
                     rel = np.linalg.matrix_power(STEP, d) @ noise
-                    f.write(json.dumps({"op": "edge", "a": i - d, "b": i, "T": _floats(rel), "cov": cov,
-                                        "robust": True}) + "\n")
+                    f.write(json.dumps(edge_record(i - d, i, rel, cov, robust=True)) + "\n")
             T = T @ STEP
     return out
 

@@ -12,7 +12,6 @@ after the last frame (36,000 poses and 72,000 edges, a 48 MB log: 12 s, the proc
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,7 +20,7 @@ import numpy as np
 
 from omnivo.errors import InputError
 
-from .graph_log import EDGE, POSE
+from .graph_log import EDGE, POSE, for_each_record
 from .pose_graph import PoseGraph
 
 
@@ -51,22 +50,20 @@ def _read_log(log_path: Path, factors: PoseGraph):
     import gtsam
 
     graph, guesses = gtsam.NonlinearFactorGraph(), {}
+
+    def add(r: dict) -> None:
+        if r["op"] == POSE:
+            guesses[r["key"]] = np.reshape(r["T"], (4, 4))
+            if r["prior"]:
+                graph.add(factors.prior_factor(r["key"], guesses[r["key"]]))
+        elif r["op"] == EDGE:
+            factor = factors.between_factor(r["a"], r["b"], np.reshape(r["T"], (4, 4)), np.reshape(r["cov"], (6, 6)),
+                                            robust=r["robust"])
+            if factor is not None:
+                graph.add(factor)
+
     try:
-        with open(log_path, encoding="utf-8") as f:
-            for number, line in enumerate(f, start=1):
-                try:
-                    r = json.loads(line)
-                    if r["op"] == POSE:
-                        guesses[r["key"]] = np.reshape(r["T"], (4, 4))
-                        if r["prior"]:
-                            graph.add(factors.prior_factor(r["key"], guesses[r["key"]]))
-                    elif r["op"] == EDGE:
-                        factor = factors.between_factor(r["a"], r["b"], np.reshape(r["T"], (4, 4)),
-                                                        np.reshape(r["cov"], (6, 6)), robust=r["robust"])
-                        if factor is not None:
-                            graph.add(factor)
-                except (ValueError, KeyError, TypeError) as exc:
-                    raise InputError(f"{log_path}: line {number}: not a pose-graph log line ({exc})") from None
+        for_each_record(log_path, add)
     except OSError as exc:
         raise InputError(f"{log_path}: cannot read the pose-graph log ({exc.strerror or exc})") from None
     return graph, guesses

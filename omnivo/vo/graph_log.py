@@ -28,6 +28,17 @@ def _floats(a: np.ndarray) -> list[float]:
     return [float(x) for x in np.asarray(a, dtype=np.float64).reshape(-1)]
 
 
+def pose_record(key: int, T_world_cam_init: np.ndarray, prior: bool) -> dict:
+    """The log line of an ``add_pose`` call."""
+    return {"op": POSE, "key": int(key), "T": _floats(T_world_cam_init), "prior": bool(prior)}
+
+
+def edge_record(key_a: int, key_b: int, T_a_b: np.ndarray, covariance: np.ndarray, robust: bool) -> dict:
+    """The log line of an ``add_edge`` call."""
+    return {"op": EDGE, "a": int(key_a), "b": int(key_b), "T": _floats(T_a_b), "cov": _floats(covariance),
+            "robust": bool(robust)}
+
+
 class LoggedPoseGraph(PoseGraph):
     """A PoseGraph that writes every call to ``log_path`` (appended; ``flush`` makes it durable)."""
 
@@ -46,13 +57,12 @@ class LoggedPoseGraph(PoseGraph):
 
     def add_pose(self, key: int, T_world_cam_init: np.ndarray, prior: bool = False) -> None:
         super().add_pose(key, T_world_cam_init, prior)
-        self._write({"op": POSE, "key": int(key), "T": _floats(T_world_cam_init), "prior": bool(prior)})
+        self._write(pose_record(key, T_world_cam_init, prior))
 
     def add_edge(self, key_a: int, key_b: int, T_a_b: np.ndarray, covariance: np.ndarray,
                  robust: bool = True) -> None:
         super().add_edge(key_a, key_b, T_a_b, covariance, robust)
-        self._write({"op": EDGE, "a": int(key_a), "b": int(key_b), "T": _floats(T_a_b), "cov": _floats(covariance),
-                     "robust": bool(robust)})
+        self._write(edge_record(key_a, key_b, T_a_b, covariance, robust))
 
     def retire(self, keys, anchor: int | None, end: int | None = None) -> None:
         super().retire(keys, anchor, end)
@@ -86,12 +96,21 @@ def replay(graph: PoseGraph, log_path: str | Path, size: int) -> None:
     if not path.is_file() or path.stat().st_size < size:
         raise InputError(f"{path}: the pose-graph log is missing or shorter than the saved state ({size} bytes)")
     truncate(path, size)
-    with open(path, encoding="utf-8") as f:
+    for_each_record(path, lambda r: _apply(graph, r))
+
+
+def for_each_record(log_path: str | Path, fn) -> None:
+    """``fn(record)`` for each line of the log at ``log_path``, in order (``record``: the line's dict).
+
+    Raises InputError naming the file and the line for a line that is not JSON or that ``fn`` rejects
+    (ValueError, KeyError, TypeError: a missing or malformed field).
+    """
+    with open(log_path, encoding="utf-8") as f:
         for number, line in enumerate(f, start=1):
             try:
-                _apply(graph, json.loads(line))
+                fn(json.loads(line))
             except (ValueError, KeyError, TypeError) as exc:
-                raise InputError(f"{path}: line {number}: not a pose-graph log line ({exc})") from None
+                raise InputError(f"{log_path}: line {number}: not a pose-graph log line ({exc})") from None
 
 
 def _apply(graph: PoseGraph, r: dict) -> None:
