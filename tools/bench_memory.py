@@ -218,6 +218,9 @@ def main(argv=None) -> int:
     work = Path(args.work)
     work.mkdir(parents=True, exist_ok=True)
     if args.child:
+        from omnivo.cli.main import set_process_defaults
+
+        set_process_defaults()  # what `omnivo run` sets first (the allocator's limits among them)
         result = graph_only(args) if args.child == "graph" else one_run(args, render_source(args, work),
                                                                           args.child == "map", args.child == "loops")
         print("RESULT " + json.dumps(result), flush=True)

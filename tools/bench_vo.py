@@ -218,6 +218,14 @@ def _line(label: str, row: dict) -> str:
             f"load {row['load_average_before']}")
 
 
+def _process_defaults() -> None:
+    """What ``omnivo run`` sets for its process before it starts (``omnivo.cli.main``), for the checkout
+    measured (a baseline from before ``set_process_defaults`` sets only the thread defaults)."""
+    import omnivo.cli.main as cli
+
+    getattr(cli, "set_process_defaults", cli.set_thread_defaults)()
+
+
 def _single(argv: list[str]) -> int:
     """Internal: one :func:`bench_run`, its row written to ``--row``."""
     p = argparse.ArgumentParser()
@@ -227,6 +235,7 @@ def _single(argv: list[str]) -> int:
     p.add_argument("--row", type=Path)
     p.add_argument("--config")
     args = p.parse_args(argv)
+    _process_defaults()
     args.row.write_text(json.dumps(bench_run(args.single, args.run_out, args.config)))
     return 0
 

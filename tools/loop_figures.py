@@ -1,18 +1,18 @@
 """Loop closure figures: each rendered sequence tracked with and without loop closure, in the same run.
 
-    python tools/loop_figures.py [--root /tmp/omnivo_loops] [--frames 400] [--sequences NAME ...] [--merge]
-                                 [--no-relocalisation] [--no-fps] [--stereo NAME]
+    python tools/loop_figures.py [--root /tmp/omnivo_loops] [--frames 400] [--size 256x128] [--sequences NAME ...]
+                                 [--merge] [--no-relocalisation] [--no-fps] [--stereo NAME] [--out FILE]
 
-Renders the sequences when missing (``omnivo synth sequence ROOT/NAME --frames N --size 256x128
---no-extras`` plus each one's layout and seed, below), then runs ``omnivo.vo.run.run_sequence`` on
+Renders the sequences when missing (``omnivo synth sequence ROOT/NAME --frames N --size SIZE
+--no-extras`` plus each one's layout and seed, below; ROOT holds one size only), then runs ``omnivo.vo.run.run_sequence`` on
 each with ``loops.enabled`` on and off (alternately, map on) and reports ATE / RTE, end-to-end fps,
 the loops accepted and how many of them are imprecise or false against the ground truth (measured
 relative pose off by more than ``IMPRECISE_LOOP_*`` / ``FALSE_LOOP_*``), the scale figures (ATE after a
 Sim(3) alignment and its scale, the path length ratio, the loops' translation ratio), the map accuracy and
 completeness, the keyframe database's size per 1000 keyframes, and relocalisation after
 ``BLACK_FRAMES`` black frames (a copy of the indoor sequence with those frames' images black).
-Writes results/loop_figures.json (``--merge``: updates only the entries measured, keeping the
-others).  Timings on a loaded machine: only the ratio on / off means much.
+Writes results/loop_figures.json, or ``--out`` (``--merge``: updates only the entries measured, keeping
+the others).  Timings on a loaded machine: only the ratio on / off means much.
 """
 
 from __future__ import annotations
@@ -30,6 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from omnivo.cli.main import set_process_defaults
 from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.io.sequence import open_sequence
 from omnivo.vo.config import OdometryConfig
@@ -37,6 +38,7 @@ from omnivo.vo.loops import tangent, translation_sigma
 from omnivo.vo.run import run_sequence
 
 SIZE = "256x128"
+"""The default image size of the renders (``--size``)."""
 SEQUENCES = {
     "indoor_revisit": ["--layout", "indoor", "--seed", "3"],
     "outdoor_revisit": ["--layout", "outdoor", "--seed", "3"],
@@ -76,11 +78,11 @@ PLOTS = Path("results/loop_figures")
 """Top views of the revisiting sequences' loops-on trajectories, SE(3)- and Sim(3)-aligned."""
 
 
-def render(root: Path, name: str, frames: int) -> Path:
+def render(root: Path, name: str, frames: int, size: str = SIZE) -> Path:
     path = root / name
     if not (path / "groundtruth.tum").exists():
         cmd = [sys.executable, "-m", "omnivo.cli.main", "synth", "sequence", str(path), "--frames", str(frames),
-               "--size", SIZE, "--no-extras", "--overwrite", *SEQUENCES[name]]
+               "--size", size, "--no-extras", "--overwrite", *SEQUENCES[name]]
         subprocess.run(cmd, check=True)
     return path
 
@@ -259,6 +261,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--root", type=Path, default=Path(tempfile.gettempdir()) / "omnivo_loops")
     ap.add_argument("--frames", type=int, default=400)
+    ap.add_argument("--size", default=SIZE, help=f"image size of the renders, WxH (default {SIZE})")
+    ap.add_argument("--out", type=Path, default=OUT, help=f"the JSON written (default {OUT})")
     ap.add_argument("--no-relocalisation", action="store_true")
     ap.add_argument("--fps-repeats", type=int, default=3)
     ap.add_argument("--fps-only", action="store_true", help="only the fps comparison, merged into the JSON")
@@ -270,27 +274,28 @@ def main() -> None:
     ap.add_argument("--stereo", default=STEREO,
                     help=f"stereo backend of the sequence runs (default {STEREO}; another one fills sequences_stereo_NAME)")
     args = ap.parse_args()
+    set_process_defaults()  # what `omnivo run` sets first (the allocator's limits): the runs here are in-process
     if args.fps_only:
-        results = json.loads(OUT.read_text()) if OUT.exists() else {}
-        results["fps"] = fps_ratio(render(args.root, "indoor_revisit", args.frames), args.root / "fps", args.fps_repeats)
+        results = json.loads(args.out.read_text()) if args.out.exists() else {}
+        results["fps"] = fps_ratio(render(args.root, "indoor_revisit", args.frames, args.size), args.root / "fps", args.fps_repeats)
         print("fps:", results["fps"], flush=True)
-        OUT.parent.mkdir(exist_ok=True)
-        OUT.write_text(json.dumps(results, indent=2))
+        args.out.parent.mkdir(exist_ok=True)
+        args.out.write_text(json.dumps(results, indent=2))
         return
-    results = json.loads(OUT.read_text()) if args.merge and OUT.exists() else {}
-    results.update({"size": SIZE, "frames": args.frames, "machine": "2 shared cores, loaded by other jobs"})
+    results = json.loads(args.out.read_text()) if args.merge and args.out.exists() else {}
+    results.update({"size": args.size, "frames": args.frames, "machine": "2 shared cores, loaded by other jobs"})
     key, tag = ("sequences", "") if args.stereo == STEREO else (f"sequences_stereo_{args.stereo}", f"_{args.stereo}")
     results.setdefault(key, {})
     for name in args.sequences:
         opts = SEQUENCES[name]
-        seq = render(args.root, name, args.frames)
-        entry = {"synth": f"omnivo synth sequence {name} --frames {args.frames} --size {SIZE} --no-extras "
+        seq = render(args.root, name, args.frames, args.size)
+        entry = {"synth": f"omnivo synth sequence {name} --frames {args.frames} --size {args.size} --no-extras "
                           + " ".join(opts), "revisits": revisits(open_sequence(seq).gt_poses)}
         for on in (True, False):
             r = run(seq, args.root / "runs" / f"{name}{tag}_{'on' if on else 'off'}", on, args.stereo)
             r.pop("_summary")
             if on and name in REVISITING:
-                entry["plots"] = plot_alignments(name + tag, r)
+                entry["plots"] = plot_alignments(name + tag + ("" if args.size == SIZE else f"_{args.size}"), r)
             r.pop("_xyz")
             entry["loops_on" if on else "loops_off"] = r
         on, off = entry["loops_on"], entry["loops_off"]
@@ -308,15 +313,15 @@ def main() -> None:
     results["database_mb_per_1000_keyframes"] = round(
         1000 * sum(c["database_mb"] for c in closures) / max(sum(c["keyframes_in_database"] for c in closures), 1), 2)
     if not args.no_relocalisation:
-        results["relocalisation"] = relocalisation(render(args.root, "indoor_revisit", args.frames), args.root / "reloc")
+        results["relocalisation"] = relocalisation(render(args.root, "indoor_revisit", args.frames, args.size), args.root / "reloc")
         print("relocalisation:", results["relocalisation"], flush=True)
     if not args.no_fps:
-        results["fps"] = fps_ratio(render(args.root, "indoor_revisit", args.frames), args.root / "fps",
+        results["fps"] = fps_ratio(render(args.root, "indoor_revisit", args.frames, args.size), args.root / "fps",
                                    args.fps_repeats)
         print("fps:", results["fps"], flush=True)
-    OUT.parent.mkdir(exist_ok=True)
-    OUT.write_text(json.dumps(results, indent=2))
-    print(f"wrote {OUT}")
+    args.out.parent.mkdir(exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=2))
+    print(f"wrote {args.out}")
 
 
 if __name__ == "__main__":

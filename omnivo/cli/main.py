@@ -38,6 +38,16 @@ def set_thread_defaults() -> None:
         os.environ.setdefault(*OMP_WAIT_POLICY)
 
 
+def set_process_defaults() -> None:
+    """What every ``omnivo`` command sets for its process first: :func:`set_thread_defaults` and the
+    allocator's limits (:func:`omnivo.allocator.keep_freed_memory`: per-frame maps reuse freed memory
+    instead of faulting in fresh pages).  Tools that time a command call this too."""
+    from omnivo.allocator import keep_freed_memory
+
+    set_thread_defaults()
+    keep_freed_memory()
+
+
 class VersionAction(argparse.Action):
     """``--version``: omnivo's version, then Python's and the key dependencies' (``omnivo.versions``,
     as ``run.json`` records them), read only when asked for."""
@@ -85,7 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     OmnivoError → one line ``omnivo: error: <message>`` on stderr and status 2, no traceback;
     Ctrl-C → ``omnivo: error: interrupted`` and status 130.
     """
-    set_thread_defaults()
+    set_process_defaults()
     try:
         parser = build_parser()
         argv, passthrough = split_passthrough(list(sys.argv[1:] if argv is None else argv))

@@ -213,14 +213,7 @@ class Odometry:
                 stereo = self.stereo_of(frame)
         top, bottom = frame.top, frame.bottom
         factor = downscale_factor(bottom.shape[1], self.cfg.resolution.tracking_max_width)
-        if self.matcher is None:
-            h, w = downscaled_size(*bottom.shape[:2], factor)
-            mask = downscale_mask(self.rig.mask_bottom, factor)
-            self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.rig.fov_deg, self.flow, mask)
-            if self.cfg.photometric.enabled:
-                photo = self.cfg.photometric
-                self._photo_tables = PixelTables(h, w, self.rig.fov_deg, photo.max_abs_lat_deg, mask,
-                                                 mask_margin_px(photo.blur_sigma_px))
+        self.build_tables(*bottom.shape[:2])
         image, track_stereo = bottom, stereo
         if factor > 1:
             with timer("downscale"):
@@ -236,6 +229,22 @@ class Odometry:
                                       self.cfg.lifting.min_disparity_sigma_px, self._photo_tables)
         full = None if factor == 1 else stereo
         return TrackedView(frame.index, view, track_stereo, lifted, photo, full_stereo=full), top, bottom
+
+    def build_tables(self, height: int, width: int) -> None:
+        """Build the lookup tables of tracking at this image size (the cubemap's maps, the photometric
+        step's pixel tables: 40 ms at 512×256), unless built already; the first frame builds them
+        otherwise.  They need no stereo, so ``omnivo run`` builds them while the first frame's stereo
+        is being computed (:func:`~omnivo.vo.stream.read_ahead`'s ``while_filling``)."""
+        if self.matcher is not None:
+            return
+        factor = downscale_factor(width, self.cfg.resolution.tracking_max_width)
+        h, w = downscaled_size(height, width, factor)
+        mask = downscale_mask(self.rig.mask_bottom, factor)
+        self.matcher = CubemapMatcher(self.cfg.matching, h, w, self.rig.fov_deg, self.flow, mask)
+        if self.cfg.photometric.enabled:
+            photo = self.cfg.photometric
+            self._photo_tables = PixelTables(h, w, self.rig.fov_deg, photo.max_abs_lat_deg, mask,
+                                             mask_margin_px(photo.blur_sigma_px))
 
     def stereo_of(self, frame, matcher: StereoMatcher | None = None) -> StereoResult:
         """The stereo result of a frame with this tracker's backend (to compute it ahead, e.g. in a

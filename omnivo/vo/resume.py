@@ -32,7 +32,7 @@ from omnivo.io.files import read_cut_log, write_text_atomic
 
 from .loop_state import LoopState, LoopStateSaver
 from .run_outputs import FRAMES_FILE
-from .tracker_state import FrameHistory, TrackerState
+from .tracker_state import FrameHistory, TrackerState, fields_dict
 
 RESUME_DIR = "resume"
 SETUP_FILE = "setup.json"
@@ -137,11 +137,11 @@ class StateSaver:
             chain_size = log.tell()
         if links:
             self.chain_last = links[-1][0]
-        loop_state = None if loops is None else asdict(self.loops.save(loops))
+        loop_state = None if loops is None else fields_dict(self.loops.save(loops))
         state = SavedState(frame=int(frame), frames_size=int(frames_size), graph_size=vo.graph.flush(),
                            tracker=vo.state().to_json(), stage_totals=dict(stage_totals), chain_size=chain_size,
                            loops=loop_state)
-        write_text_atomic(self.folder / STATE_FILE, json.dumps(asdict(state)))
+        write_text_atomic(self.folder / STATE_FILE, json.dumps(fields_dict(state)))
         if loops is not None:
             self.loops.prune(loops)
 

@@ -29,6 +29,7 @@ import json
 import time
 from contextlib import closing
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 from typing import Protocol
 
@@ -310,12 +311,15 @@ def _track_all(job: _Job, progress: bool, prefetch: bool, observer: RunObserver 
     overlap = prefetch and getattr(job.vo.stereo, "overlaps_tracking", True)
     count = max(job.frames - job.start, 0)
     stereo_of = job.vo.stereo_functions(job.vo.cfg.pipeline.workers(job.vo.rig.width) if overlap else 1)
-    frames = read_ahead(_From(job.seq, job.start), count, stereo_of, prefetch=prefetch, overlap=overlap)
+    rig = job.vo.rig
+    frames = read_ahead(_From(job.seq, job.start), count, stereo_of, prefetch=prefetch, overlap=overlap,
+                        while_filling=partial(job.vo.build_tables, rig.height, rig.width))
     with LiveFiles(job.out, job.frames_size) as live:
         try:
             with closing(frames):  # its worker threads finish here, also when tracking stops early
-                for item in tqdm(frames, total=job.frames, initial=job.start, desc="omnivo run", unit="frame",
-                                 disable=not progress, dynamic_ncols=True):
+                items = tqdm(frames, total=job.frames, initial=job.start, desc="omnivo run", unit="frame",
+                             dynamic_ncols=True) if progress else frames  # a disabled bar still costs 20 ms:
+                for item in items:  # its lock imports multiprocessing
                     _track_one(job, item, live, observer)
         except KeyboardInterrupt as exc:
             job.interrupted = True

@@ -99,17 +99,22 @@ def _stereo_of_read(stereo_of: Callable, read_future: Future) -> StreamedFrame:
 
 
 def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult] | Sequence[Callable[[Any], StereoResult]], *,
-               prefetch: bool = True, overlap: bool = True) -> Iterator[StreamedFrame]:
+               prefetch: bool = True, overlap: bool = True,
+               while_filling: Callable[[], Any] | None = None) -> Iterator[StreamedFrame]:
     """Frames 0 … n−1 of ``seq`` in order, read and with their stereo computed.
 
     stereo_of: a function ``stereo_of(frame) → StereoResult``, or k of them, not safe to call at the
     same time (one backend instance each): with ``overlap`` each gets its own stereo thread (frame i
     goes to function i mod k), else only the first is used; prefetch: read ahead in a worker thread
     (else everything happens in the consumer's thread); overlap: with prefetch, also compute the next
-    frames' stereo in worker threads.
+    frames' stereo in worker threads; while_filling: called once in the consumer's thread after the
+    first reads and stereo are submitted, before the first frame is waited for (work that needs no
+    stereo, done while the worker threads fill the pipeline: the tracker's lookup tables).
     """
     functions = list(stereo_of) if isinstance(stereo_of, Sequence) else [stereo_of]
     if not prefetch:
+        if while_filling is not None:
+            while_filling()
         for i in range(n):
             yield _stereo(functions[0], *_read(seq[i]))
         return
@@ -132,6 +137,8 @@ def read_ahead(seq, n: int, stereo_of: Callable[[Any], StereoResult] | Sequence[
             reads.update((j, readers.submit(_read, seq[j])) for j in range(min(ahead, n)))
             for j in range(queued):
                 start_stereo(j)
+            if while_filling is not None:
+                while_filling()
             for i in range(n):
                 if i + ahead < n:
                     reads[i + ahead] = readers.submit(_read, seq[i + ahead])

@@ -9,9 +9,16 @@ recomputes them from the sequence (the same frames through the same stereo give 
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
+
+
+def fields_dict(obj) -> dict:
+    """A dataclass's fields as a dict, the values as they are: :func:`dataclasses.asdict` without its
+    deep copy, for states whose values are JSON-ready already (plain lists, dicts and numbers).  The
+    saved state's JSON is the same; the deep copy of its thousand-odd floats cost 9 ms a save."""
+    return {f.name: getattr(obj, f.name) for f in fields(obj)}
 
 
 @dataclass
@@ -55,7 +62,7 @@ class TrackerState:
         return np.reshape(np.asarray(values, dtype=np.float64), (4, 4))
 
     def to_json(self) -> dict:
-        return asdict(self)
+        return fields_dict(self)
 
     @classmethod
     def from_json(cls, data: dict) -> "TrackerState":

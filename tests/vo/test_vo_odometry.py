@@ -89,6 +89,20 @@ class TestOdometryWithGroundTruthDepth:
         assert line["status"] == "tracked" and "timings_ms" in line and "dropped_border" in line
 
 
+class TestBuildTables:
+    def test_tables_built_ahead_track_the_same(self, sequence, tracked):
+        _, frames = sequence
+        vo = Odometry(OdometryConfig(), GroundTruthDepth(), RIG)
+        vo.build_tables(H, W)
+        matcher = vo.matcher
+        assert matcher is not None and matcher.projector is not None
+        vo.build_tables(H, W)  # built once
+        for f in frames[:6]:
+            vo.track(f)
+        assert vo.matcher is matcher
+        np.testing.assert_array_equal(vo.finish().poses, track(frames[:6])[1].poses)
+
+
 class TestPhotometricRefinement:
     def test_refinement_lowers_the_errors(self, sequence, tracked):
         """On the box room (128×256) the refinement lowers RTE 0.59 → 0.34 mm, RRE 0.020 → 0.012°."""

@@ -223,6 +223,22 @@ class TestObserver:
         assert (run["config"]["stereo"], run["config"]["map"]["enabled"]) == ("gt", False)
         assert summary.evaluation is None
 
+    def test_a_progress_bar_only_when_asked_for(self, seq, tmp_path, monkeypatch):
+        import omnivo.vo.run as run_module
+
+        bars = []
+
+        def tqdm(frames, **kwargs):  # a disabled tqdm bar still builds a multiprocessing lock (20 ms)
+            bars.append(kwargs["total"])
+            return frames
+
+        monkeypatch.setattr(run_module, "tqdm", tqdm)
+        for progress in (False, True):
+            summary = run_module.run_sequence(seq, tmp_path / str(progress), stereo="gt", build_map=False,
+                                              progress=progress, max_frames=2, evaluate=False)
+            assert summary.frames == 2
+        assert bars == [2]
+
     def test_ctrl_c_mid_run_still_writes_and_finishes(self, seq, tmp_path):
         from omnivo.vo.run import run_sequence
 

@@ -98,6 +98,28 @@ class TestReadAhead:
             assert done.wait(WAIT_S), f"frame {last} was not computed while the consumer held frame 0"
             assert [item.stereo for item in frames] == list(range(1, 3 * last))
 
+    @pytest.mark.parametrize("prefetch", [True, False])
+    def test_while_filling_runs_once_in_the_consumer_while_frame_0_is_computed(self, prefetch):
+        """``while_filling`` runs in the consumer's thread before frame 0 comes out; with prefetch,
+        while frame 0's stereo is already being computed in its thread (it waits here for the
+        consumer's work to start, so that they overlap)."""
+        started, calls = threading.Event(), []
+
+        def stereo(frame):
+            if frame.index == 0 and prefetch:
+                assert started.wait(WAIT_S), "the consumer's work did not start beside frame 0's stereo"
+            return frame.index
+
+        def fill():
+            calls.append(threading.current_thread() is threading.main_thread())
+            started.set()
+
+        frames = read_ahead(Seq(5), 5, stereo, prefetch=prefetch, while_filling=fill)
+        assert calls == []  # nothing runs before the first frame is asked for
+        with closing(frames):
+            assert [item.stereo for item in frames] == [0, 1, 2, 3, 4]
+        assert calls == [True]
+
     def test_a_single_function_and_no_overlap_use_it_alone(self):
         f = Recorder()
         assert [item.stereo[1] for item in read_ahead(Seq(4), 4, f)] == [0, 1, 2, 3]
