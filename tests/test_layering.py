@@ -9,7 +9,7 @@ from pathlib import Path
 import omnivo
 
 ROOT = Path(omnivo.__file__).resolve().parent
-ORDER = ("errors", "versions", "config", "scale", "geometry", "io", "eval", "synth", "nets", "stereo", "calib",
+ORDER = ("errors", "versions", "allocator", "config", "scale", "geometry", "io", "eval", "synth", "nets", "stereo", "calib",
          "mapping", "vo", "viz", "train", "cli")
 """Bottom first: a package may import only packages to its left."""
 
