@@ -34,7 +34,9 @@ _M_TRIM_THRESHOLD = -1
 _M_MMAP_THRESHOLD = -3
 """``mallopt`` parameter numbers (glibc's malloc.h)."""
 
-_ENVIRONMENT = {_M_MMAP_THRESHOLD: "MALLOC_MMAP_THRESHOLD_", _M_TRIM_THRESHOLD: "MALLOC_TRIM_THRESHOLD_"}
+_LIMITS = (("MALLOC_MMAP_THRESHOLD_", _M_MMAP_THRESHOLD, MMAP_THRESHOLD_BYTES),
+           ("MALLOC_TRIM_THRESHOLD_", _M_TRIM_THRESHOLD, TRIM_THRESHOLD_BYTES))
+"""(the environment variable that sets it too, ``mallopt`` parameter, value) of each limit."""
 
 
 def keep_freed_memory() -> dict[str, bool]:
@@ -44,16 +46,9 @@ def keep_freed_memory() -> dict[str, bool]:
     A limit whose environment variable is set is left as the user chose; on a C library without
     glibc's ``mallopt`` (macOS, Windows) or one that ignores it (musl) nothing is set.
     """
-    settings = {_M_MMAP_THRESHOLD: MMAP_THRESHOLD_BYTES, _M_TRIM_THRESHOLD: TRIM_THRESHOLD_BYTES}
-    applied = dict.fromkeys(_ENVIRONMENT.values(), False)
     mallopt = _mallopt()
-    if mallopt is None:
-        return applied
-    for param, value in settings.items():
-        name = _ENVIRONMENT[param]
-        if name not in os.environ:
-            applied[name] = mallopt(param, value) == 1
-    return applied
+    return {name: mallopt is not None and name not in os.environ and mallopt(param, value) == 1
+            for name, param, value in _LIMITS}
 
 
 def _mallopt():

@@ -317,9 +317,10 @@ def _track_all(job: _Job, progress: bool, prefetch: bool, observer: RunObserver 
     with LiveFiles(job.out, job.frames_size) as live:
         try:
             with closing(frames):  # its worker threads finish here, also when tracking stops early
+                # no bar object without progress: a disabled tqdm still builds a multiprocessing lock (20 ms)
                 items = tqdm(frames, total=job.frames, initial=job.start, desc="omnivo run", unit="frame",
-                             dynamic_ncols=True) if progress else frames  # a disabled bar still costs 20 ms:
-                for item in items:  # its lock imports multiprocessing
+                             dynamic_ncols=True) if progress else frames
+                for item in items:
                     _track_one(job, item, live, observer)
         except KeyboardInterrupt as exc:
             job.interrupted = True
