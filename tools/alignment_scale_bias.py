@@ -10,8 +10,10 @@ does (σ_r = |∂r/∂d| · σ_d, the uncertainty filter's limits) and aligns th
 ``omnivo.vo.alignment.align`` (the default config).  It prints the mean of |t̂| / |t| per σ, once with
 the covariances of each point's own noisy depth (what the tracker does) and once with those of its
 true depth: the difference is the bias that weighting a point by its own noisy depth brings (a point
-whose depth came out short gets a smaller σ, so more weight).  A tool, not a test (README, loop
-closure: where the stereo's scale bias comes from).
+whose depth came out short gets a smaller σ, so more weight).  A third column refines the same
+alignment in disparities and directions with the depths estimated alongside
+(``alignment.residuals: disparity``, :mod:`omnivo.vo.disparity_alignment`), which needs no true depth.
+A tool, not a test (README, loop closure: where the stereo's scale bias comes from).
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from omnivo.geometry.erp import lat_range, ray_to_lonlat
 from omnivo.geometry.spherical_stereo import depth_to_disparity, disparity_to_depth
 from omnivo.vo.alignment import align
 from omnivo.vo.config import AlignmentConfig, LiftingConfig
+from omnivo.vo.disparity_alignment import refine_alignment
 from omnivo.vo.lifting import depth_sigma, ray_covariances
 
 ERP_HEIGHT = 256
@@ -64,19 +67,26 @@ def lift_noisy(points: np.ndarray, sigma_px: float, rng: np.random.Generator, tr
     cov = ray_covariances(rays, s_r, r_cov * cfg.match_sigma_px * px)
     usable = ok & (r_meas >= cfg.min_depth_m) & (r_meas <= cfg.max_depth_m)
     usable &= (s_r <= cfg.max_depth_sigma_m) & (s_r <= cfg.max_relative_depth_sigma * r_cov)
-    return rays * r_meas[:, None], cov, usable
+    return rays * r_meas[:, None], cov, usable, depth_sigma(rays, r_meas, sigma_d, BASELINE_M, ERP_HEIGHT)
 
 
-def translation_ratio(sigma_px: float, trials: int, n: int, true_covariance: bool, seed: int = 0) -> dict:
-    """Mean and median |t̂| / |t| over ``trials`` scenes (the same scenes and noise for both covariances)."""
+def translation_ratio(sigma_px: float, trials: int, n: int, true_covariance: bool, seed: int = 0,
+                      disparity_residuals: bool = False) -> dict:
+    """Mean and median |t̂| / |t| over ``trials`` scenes (the same scenes and noise for every variant);
+    ``disparity_residuals``: the alignment (own-depth covariances) then refined by
+    :func:`omnivo.vo.disparity_alignment.refine_alignment`."""
     rng = np.random.default_rng(seed)
     ratios = []
     for trial in range(trials):
         points = scene(rng, n)
-        p, cov_p, ok_p = lift_noisy(points, sigma_px, rng, true_covariance)
-        q, cov_q, ok_q = lift_noisy(points - STEP_M, sigma_px, rng, true_covariance)
+        p, cov_p, ok_p, s_p = lift_noisy(points, sigma_px, rng, true_covariance)
+        q, cov_q, ok_q, s_q = lift_noisy(points - STEP_M, sigma_px, rng, true_covariance)
         ok = ok_p & ok_q
         res = align(p[ok], q[ok], cov_p[ok], cov_q[ok], AlignmentConfig(), rng=np.random.default_rng(trial))
+        if disparity_residuals:
+            px = lat_range(None) / ERP_HEIGHT
+            res = refine_alignment(res, q[ok], s_q[ok], p[ok], s_p[ok], LiftingConfig().match_sigma_px * px,
+                                   BASELINE_M, AlignmentConfig())
         if res.success:
             ratios.append(float(np.linalg.norm(res.T_dst_src[:3, 3]) / np.linalg.norm(STEP_M)))
     return {"mean": round(float(np.mean(ratios)), 4), "median": round(float(np.median(ratios)), 4),
@@ -93,10 +103,12 @@ def main(argv=None) -> int:
     rows = []
     for sigma in args.sigmas:
         row = {"sigma_px": sigma, "own_depth_covariance": translation_ratio(sigma, args.trials, args.points, False),
-               "true_depth_covariance": translation_ratio(sigma, args.trials, args.points, True)}
+               "true_depth_covariance": translation_ratio(sigma, args.trials, args.points, True),
+               "disparity_residuals": translation_ratio(sigma, args.trials, args.points, False, disparity_residuals=True)}
         rows.append(row)
         print(f"σ {sigma} px: |t̂|/|t| {row['own_depth_covariance']['mean']} with each point's own noisy depth in its "
-              f"covariance, {row['true_depth_covariance']['mean']} with its true depth", flush=True)
+              f"covariance, {row['true_depth_covariance']['mean']} with its true depth, "
+              f"{row['disparity_residuals']['mean']} refined in disparities", flush=True)
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps({"command": "tools/alignment_scale_bias.py", "step_m": STEP_M.tolist(),
                                     "erp_height": ERP_HEIGHT, "baseline_m": BASELINE_M, "rows": rows}, indent=2))

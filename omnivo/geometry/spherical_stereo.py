@@ -51,6 +51,30 @@ def ddepth_ddisparity(disparity, theta, baseline: float):
     return -baseline * xp.sin(th) / (s * s)
 
 
+def point_disparity(points, baseline: float):
+    """Spherical disparity (rad) of 3D points in the bottom camera frame, with its gradient.
+
+    The disparity is the angle the baseline subtends at the point: between the rays from the bottom
+    centre (the origin) and from the top centre (0, −B, 0), d = atan2(|X × b|, |X|² + X·b) with
+    b = (0, B, 0); the same as ``depth_to_disparity(|X|, θ(X), B)``.
+
+    points: (*, 3) numpy.  Returns (disparity (*), ∂d/∂X (*, 3)).
+    """
+    X = np.asarray(points, dtype=np.float64)
+    y = X[..., 1]
+    n2 = np.einsum("...i,...i->...", X, X)
+    s = baseline * np.sqrt(np.maximum(n2 - y * y, 0.0))  # |X × b|
+    c = n2 + baseline * y
+    d = np.arctan2(s, c)
+    safe_s = np.maximum(s, 1e-300)
+    ds = baseline * baseline * X / safe_s[..., None]
+    ds[..., 1] -= baseline * baseline * y / safe_s
+    dc = 2.0 * X
+    dc[..., 1] += baseline
+    grad = (c[..., None] * ds - s[..., None] * dc) / (s * s + c * c)[..., None]
+    return d, grad
+
+
 def _theta_map(shape, height: int, fov_deg, dtype):
     theta = polar_angle_rows(height, fov_deg, np.float64)[:, None]
     return np.broadcast_to(theta, shape[-2:]).astype(dtype)

@@ -134,6 +134,13 @@ class AlignmentConfig:
     """With ``covariance: hessian``: scale it by the a-posteriori variance factor when that exceeds 1."""
     seed: int = 0
     """Seed of the RANSAC sampler (runs are reproducible)."""
+    residuals: Literal["points", "disparity"] = "points"
+    """``points``: the pose of the 3D–3D least squares above.  ``disparity``: that pose refined on
+    its inliers in the stereo's own measurements, both frames' disparities and the matched ray's
+    direction, with the points' depths estimated alongside (:mod:`omnivo.vo.disparity_alignment`;
+    a point's weight then does not depend on its own noisy depth)."""
+    disparity_iterations: int = 5
+    """Gauss-Newton iterations of the ``disparity`` refinement."""
 
 
 @dataclass

@@ -16,6 +16,7 @@ from omnivo.geometry.spherical_stereo import (
     disparity_px_to_depth,
     disparity_to_depth,
     disparity_to_points,
+    point_disparity,
     top_to_bottom_grid,
     top_to_bottom_grid_normalized,
 )
@@ -94,6 +95,37 @@ class TestDepthToDisparity:
 
     def test_far_points_have_vanishing_disparity(self):
         assert depth_to_disparity(1e9, 1.0, 0.3) < 1e-9
+
+
+class TestPointDisparity:
+    def test_the_angle_between_the_two_cameras_rays(self):
+        """Direct ray geometry: the angle at the point between the rays to the bottom and top centres."""
+        rng = np.random.default_rng(3)
+        X = rng.standard_normal((200, 3)) * rng.uniform(0.3, 30, (200, 1))
+        B = 0.2
+        to_bottom, to_top = X, X - np.array([0.0, -B, 0.0])
+        cos = (to_bottom * to_top).sum(1) / np.linalg.norm(to_bottom, axis=1) / np.linalg.norm(to_top, axis=1)
+        d, _ = point_disparity(X, B)
+        np.testing.assert_allclose(d, np.arccos(np.clip(cos, -1, 1)), atol=1e-7)
+
+    def test_agrees_with_depth_to_disparity(self):
+        rng = np.random.default_rng(4)
+        X = rng.standard_normal((100, 3)) * 5
+        r = np.linalg.norm(X, axis=1)
+        theta = math.pi / 2 - ray_to_lonlat(X / r[:, None])[1]
+        np.testing.assert_allclose(point_disparity(X, 0.3)[0], depth_to_disparity(r, theta, 0.3), atol=1e-12)
+
+    def test_gradient_matches_finite_differences(self):
+        X = np.random.default_rng(5).standard_normal((50, 3)) * 4
+        d, g = point_disparity(X, 0.2)
+        eps = 1e-6
+        num = np.stack([(point_disparity(X + eps * np.eye(3)[k], 0.2)[0] - point_disparity(X - eps * np.eye(3)[k], 0.2)[0])
+                        / (2 * eps) for k in range(3)], 1)
+        np.testing.assert_allclose(g, num, atol=1e-7)
+
+    def test_batched_shapes(self):
+        d, g = point_disparity(np.ones((2, 4, 3)), 0.1)
+        assert d.shape == (2, 4) and g.shape == (2, 4, 3)
 
 
 class TestDdepthDdisparity:

@@ -19,3 +19,10 @@ def test_own_noisy_depth_in_the_covariance_shortens_the_step(tool):
     true = tool.translation_ratio(0.6, trials=12, n=300, true_covariance=True)
     # measured with 40 trials: 0.952 against 1.008
     assert own["mean"] < 0.975 and abs(true["mean"] - 1.0) < 0.02 and own["mean"] < true["mean"] - 0.03
+
+
+def test_disparity_residuals_remove_most_of_the_bias(tool):
+    own = tool.translation_ratio(0.6, trials=12, n=300, true_covariance=False)
+    disp = tool.translation_ratio(0.6, trials=12, n=300, true_covariance=False, disparity_residuals=True)
+    # measured with 40 trials: 0.952 against 0.992
+    assert abs(disp["mean"] - 1.0) < 0.02 and disp["mean"] > own["mean"] + 0.025
