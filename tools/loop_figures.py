@@ -1,7 +1,8 @@
 """Loop closure figures: each rendered sequence tracked with and without loop closure, in the same run.
 
     python tools/loop_figures.py [--root /tmp/omnivo_loops] [--frames 400] [--size 256x128] [--sequences NAME ...]
-                                 [--merge] [--no-relocalisation] [--no-fps] [--stereo NAME] [--out FILE]
+                                 [--merge] [--no-relocalisation] [--no-fps] [--stereo NAME] [--set KEY=VALUE ...]
+                                 [--out FILE]
 
 Renders the sequences when missing (``omnivo synth sequence ROOT/NAME --frames N --size SIZE
 --no-extras`` plus each one's layout and seed, below; ROOT holds one size only), then runs ``omnivo.vo.run.run_sequence`` on
@@ -11,8 +12,9 @@ relative pose off by more than ``IMPRECISE_LOOP_*`` / ``FALSE_LOOP_*``), the sca
 Sim(3) alignment and its scale, the path length ratio, the loops' translation ratio), the map accuracy and
 completeness, the keyframe database's size per 1000 keyframes, and relocalisation after
 ``BLACK_FRAMES`` black frames (a copy of the indoor sequence with those frames' images black).
-Writes results/loop_figures.json, or ``--out`` (``--merge``: updates only the entries measured, keeping
-the others).  Timings on a loaded machine: only the ratio on / off means much.
+``--set`` changes the config of the sequence runs (e.g. ``alignment.residuals=disparity``; their
+entries go to ``sequences_set_…``).  Writes results/loop_figures.json, or ``--out`` (``--merge``: updates
+only the entries measured, keeping the others).  Timings on a loaded machine: only the ratio on / off means much.
 """
 
 from __future__ import annotations
@@ -29,11 +31,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import yaml
 
 from omnivo.cli.main import set_process_defaults
 from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.io.sequence import open_sequence
-from omnivo.vo.config import OdometryConfig
+from omnivo.vo.config import OdometryConfig, load_config
 from omnivo.vo.loops import tangent, translation_sigma
 from omnivo.vo.run import run_sequence
 
@@ -167,13 +170,27 @@ def plot_alignments(name: str, r: dict) -> list[str]:
     return out
 
 
-def config(loops: bool, stereo: str = STEREO) -> OdometryConfig:
-    cfg = OdometryConfig(stereo=stereo)
+def config(loops: bool, stereo: str = STEREO, overrides: dict | None = None) -> OdometryConfig:
+    """The default config (with ``overrides``: nested keys of :class:`OdometryConfig`), this stereo and loops."""
+    cfg = dataclasses.replace(load_config(None, overrides or {}), stereo=stereo)
     return dataclasses.replace(cfg, loops=dataclasses.replace(cfg.loops, enabled=loops))
 
 
-def run(seq: Path, out: Path, loops: bool, stereo: str = STEREO) -> dict:
-    s = run_sequence(seq, out, config=config(loops, stereo), progress=False)
+def parse_sets(items: list[str]) -> dict:
+    """``["alignment.residuals=disparity", …]`` → ``{"alignment": {"residuals": "disparity"}}`` (YAML values)."""
+    out: dict = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        *parents, leaf = key.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = yaml.safe_load(value)
+    return out
+
+
+def run(seq: Path, out: Path, loops: bool, stereo: str = STEREO, overrides: dict | None = None) -> dict:
+    s = run_sequence(seq, out, config=config(loops, stereo, overrides), progress=False)
     doc = json.loads((out / "run.json").read_text())
     gt = open_sequence(seq).gt_poses
     errors = loop_errors(s.loops, gt)
@@ -273,7 +290,11 @@ def main() -> None:
     ap.add_argument("--no-fps", action="store_true", help="skip the fps comparison")
     ap.add_argument("--stereo", default=STEREO,
                     help=f"stereo backend of the sequence runs (default {STEREO}; another one fills sequences_stereo_NAME)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="config value of the sequence runs, e.g. alignment.residuals=disparity (repeatable; "
+                         "fills sequences_set_KEY=VALUE…)")
     args = ap.parse_args()
+    overrides = parse_sets(args.set)
     set_process_defaults()  # what `omnivo run` sets first (the allocator's limits): the runs here are in-process
     if args.fps_only:
         results = json.loads(args.out.read_text()) if args.out.exists() else {}
@@ -285,6 +306,8 @@ def main() -> None:
     results = json.loads(args.out.read_text()) if args.merge and args.out.exists() else {}
     results.update({"size": args.size, "frames": args.frames, "machine": "2 shared cores, loaded by other jobs"})
     key, tag = ("sequences", "") if args.stereo == STEREO else (f"sequences_stereo_{args.stereo}", f"_{args.stereo}")
+    if args.set:
+        key, tag = f"{key}_set_{'_'.join(args.set)}", f"{tag}_set{len(args.set)}"
     results.setdefault(key, {})
     for name in args.sequences:
         opts = SEQUENCES[name]
@@ -292,7 +315,7 @@ def main() -> None:
         entry = {"synth": f"omnivo synth sequence {name} --frames {args.frames} --size {args.size} --no-extras "
                           + " ".join(opts), "revisits": revisits(open_sequence(seq).gt_poses)}
         for on in (True, False):
-            r = run(seq, args.root / "runs" / f"{name}{tag}_{'on' if on else 'off'}", on, args.stereo)
+            r = run(seq, args.root / "runs" / f"{name}{tag}_{'on' if on else 'off'}", on, args.stereo, overrides)
             r.pop("_summary")
             if on and name in REVISITING:
                 entry["plots"] = plot_alignments(name + tag + ("" if args.size == SIZE else f"_{args.size}"), r)
@@ -309,7 +332,7 @@ def main() -> None:
               f"{on['ate_sim3_m'] * 100:.2f} cm (scale {off['sim3_scale']} -> {on['sim3_scale']}, loops measured x"
               f"{on['loop_translation_ratio_measured_over_gt']} of the truth), loops {on['loops_accepted']} "
               f"({on['false_loops']} false, {on['imprecise_loops']} imprecise), map {off['map']} -> {on['map']}", flush=True)
-    closures = [e["loops_on"]["loop_closure"] for e in results["sequences"].values()]
+    closures = [e["loops_on"]["loop_closure"] for e in results.get("sequences", results[key]).values()]
     results["database_mb_per_1000_keyframes"] = round(
         1000 * sum(c["database_mb"] for c in closures) / max(sum(c["keyframes_in_database"] for c in closures), 1), 2)
     if not args.no_relocalisation:

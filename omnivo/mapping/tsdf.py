@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -30,6 +31,7 @@ BLOCK_RESOLUTION = 8
 INITIAL_BLOCKS = 2000
 """Voxel blocks allocated up front (the hash map grows as needed)."""
 MAP_FACE_FOV_DEG = 90.0
+"""Faces of the map tile the sphere exactly (no pixel is fused twice)."""
 OPEN3D_PIXEL_OFFSET = np.array([[0.0, 0.0, 0.5], [0.0, 0.0, 0.5], [0.0, 0.0, 0.0]])
 """Open3D's TSDF integration reads the depth pixel ``floor(u)``: shifting the principal point by half
 a pixel makes that the nearest pixel of OpenCV's convention (integer = pixel centre).  Without it a
@@ -37,9 +39,11 @@ tilted plane comes out biased by about half a pixel of depth (measured: 1.4 cm a
 FACE_OVERSAMPLING = 2.0
 """Default map faces are sampled twice as finely as the ERP: Open3D reads the nearest depth pixel,
 and finer (bilinearly resampled) faces make that error on slanted surfaces smaller."""
+EMPTY_PLY = ("ply\nformat ascii 1.0\nelement vertex 0\nproperty float x\nproperty float y\nproperty float z\n"
+             "{faces}end_header\n")
+"""An empty map's PLY files (open3d writes none for an empty geometry); {faces}: the face element, or ''."""
 FULL_SUPPORT = 0.999
 """A face pixel is fused only when all ERP pixels it interpolates are valid."""
-"""Faces of the map tile the sphere exactly (no pixel is fused twice)."""
 
 
 def map_face_size(erp_width: int, face_size: int = 0) -> int:
@@ -151,6 +155,7 @@ class TsdfMap:
         trunc = float(self.cfg.truncation_voxels)
         depth_max = float(self.cfg.max_depth_m)
         face_poses = make_pose(self.projector.R_cam_face, np.zeros(3))
+        integrated = 0
         for key in self._keyframes.keys():
             if key not in poses:
                 continue
@@ -171,7 +176,8 @@ class TsdfMap:
                 color = o3d.t.geometry.Image(o3c.Tensor(np.ascontiguousarray(colour[f], dtype=np.float32) / 255.0))
                 E = o3c.Tensor(invert(T_world_faces[f]))
                 vbg.integrate(blocks, depth, color, K, K, E, 1.0, depth_max, trunc)
-        if not len(self._keyframes):
+                integrated += 1
+        if not integrated:  # no keyframe (at a pose) with a usable depth pixel: open3d cannot extract from nothing
             return o3d.geometry.TriangleMesh(), o3d.geometry.PointCloud()
         mesh = vbg.extract_triangle_mesh(weight_threshold=float(self.cfg.min_weight)).to_legacy()
         mesh.vertex_colors = o3d.utility.Vector3dVector(np.clip(np.asarray(mesh.vertex_colors), 0.0, 1.0))
@@ -186,6 +192,10 @@ def write_map(mesh, cloud, mesh_path, points_path) -> MapStats:
     """Write the mesh and the point cloud as PLY; returns their sizes."""
     import open3d as o3d
 
-    o3d.io.write_triangle_mesh(str(mesh_path), mesh)
-    o3d.io.write_point_cloud(str(points_path), cloud)
+    if len(mesh.vertices):
+        o3d.io.write_triangle_mesh(str(mesh_path), mesh)
+        o3d.io.write_point_cloud(str(points_path), cloud)
+    else:  # open3d writes no file for an empty geometry: an empty PLY each, so the outputs are complete
+        Path(mesh_path).write_text(EMPTY_PLY.format(faces="element face 0\nproperty list uchar int vertex_indices\n"))
+        Path(points_path).write_text(EMPTY_PLY.format(faces=""))
     return MapStats(vertices=len(mesh.vertices), triangles=len(mesh.triangles), points=len(cloud.points))

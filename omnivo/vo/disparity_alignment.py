@@ -17,9 +17,10 @@ unknown inverse depth ρ_i, X_i = u_i / ρ_i in the dst frame and Y_i = T_dst_sr
 
 with d(·) the spherical disparity of a point (:func:`omnivo.geometry.spherical_stereo.point_disparity`),
 δ the measured disparities and P_i an orthonormal basis of the plane across the measured ray.  The
-robust kernel acts on each point's whitened norm s_i = |e_i|.  The covariance is the sandwich
-S⁻¹ B S⁻¹ of the reduced (pose-only) normal equations S and the scatter B of the points' reduced
-gradients, in GTSAM's tangent convention as the rest of the odometry's.
+robust kernel acts on each point's whitened norm s_i = |e_i|.  :func:`refine_disparity` also gives
+the sandwich S⁻¹ B S⁻¹ of the reduced (pose-only) normal equations S and the scatter B of the points'
+reduced gradients, in GTSAM's tangent convention; the tracker keeps the 3D–3D covariance instead
+(:func:`refine_alignment`).
 """
 
 from __future__ import annotations
@@ -165,12 +166,16 @@ def refine_alignment(res: AlignmentResult, points_dst: np.ndarray, depth_sigma_d
 
     points_*: (N, 3) the aligned points (dst = the keyframe, whose rays are exact); depth_sigma_*:
     (N,) their σ_r (m); sigma_dir: the matched rays' direction σ (rad).  The inliers stay those of
-    the 3D–3D alignment; the pose, covariance and RMS residual are replaced."""
+    the 3D–3D alignment, and so does the covariance: the refinement's own sandwich is more confident
+    than its errors (on indoor_s12 a median NEES of 24.7 against the 3D–3D covariance's 11.6 for the
+    same edges), and the pose graph's weights and the loop gate are set for the 3D–3D one (with the
+    refinement's own, no loop passed the gate on the indoor laps).  The pose and the RMS residual are
+    the refinement's."""
     if not res.success:
         return res
     inl = res.inliers
     dst = StereoObservations.from_points(points_dst[inl], depth_sigma_dst[inl], baseline)
     src = StereoObservations.from_points(points_src[inl], depth_sigma_src[inl], baseline)
-    T, cov, s, _ = refine_disparity(res.T_dst_src, dst, src, np.full(len(dst.depth), sigma_dir), baseline,
-                                    cfg.robust_loss, cfg.robust_scale, cfg.disparity_iterations)
-    return AlignmentResult(T, cov, inl, True, rmse_mahalanobis=float(np.sqrt(np.mean(s ** 2))))
+    T, _, s, _ = refine_disparity(res.T_dst_src, dst, src, np.full(len(dst.depth), sigma_dir), baseline,
+                                  cfg.robust_loss, cfg.robust_scale, cfg.disparity_iterations)
+    return AlignmentResult(T, res.covariance, inl, True, rmse_mahalanobis=float(np.sqrt(np.mean(s ** 2))))

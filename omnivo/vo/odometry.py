@@ -153,21 +153,29 @@ def compound(T_ab: np.ndarray, cov_ab: np.ndarray, T_bc: np.ndarray, cov_bc: np.
     return T_ab @ T_bc, A @ cov_ab @ A.T + cov_bc
 
 
+class _Stage:
+    """``with timer(stage):`` adds the block's time to ``times[stage]``."""
+
+    __slots__ = ("times", "stage", "t0")
+
+    def __init__(self, times: dict[str, float], stage: str):
+        self.times, self.stage, self.t0 = times, stage, 0.0
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+
+    def __exit__(self, *exc):
+        self.times[self.stage] = self.times.get(self.stage, 0.0) + time.perf_counter() - self.t0
+
+
 class _Timer:
+    """Seconds per stage of a frame's tracking (no class is made per call: 12 stages a frame)."""
+
     def __init__(self):
         self.times: dict[str, float] = {}
 
-    def __call__(self, stage: str):
-        timer = self
-
-        class _Stage:
-            def __enter__(self):
-                self.t0 = time.perf_counter()
-
-            def __exit__(self, *exc):
-                timer.times[stage] = timer.times.get(stage, 0.0) + time.perf_counter() - self.t0
-
-        return _Stage()
+    def __call__(self, stage: str) -> _Stage:
+        return _Stage(self.times, stage)
 
 
 class Odometry:

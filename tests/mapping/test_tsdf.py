@@ -69,3 +69,26 @@ class TestTsdfMap:
     def test_nothing_to_fuse(self):
         mesh, cloud = TsdfMap(MapConfig(), Rig(H, W, B)).build({})
         assert len(mesh.vertices) == 0 and len(cloud.points) == 0
+
+    def test_keyframes_without_usable_depth_give_an_empty_map(self):
+        """An outdoor run whose keyframes all see beyond ``max_depth_m`` (or a keyframe without a pose)
+        has nothing to fuse: an empty map, not open3d's error on an empty block grid."""
+        m = TsdfMap(MapConfig(max_depth_m=8.0), Rig(H, W, B))
+        rgb = np.full((H, W, 3), 128, np.uint8)
+        m.add(0, rgb, gt_stereo(np.full((H, W), 30.0, np.float32)))  # all beyond max_depth_m
+        m.add(1, rgb, gt_stereo(np.full((H, W), 2.0, np.float32)))
+        mesh, cloud = m.build({0: np.eye(4)})  # keyframe 1 has no pose
+        assert len(mesh.vertices) == 0 and len(cloud.points) == 0
+
+
+class TestWriteMap:
+    def test_an_empty_map_is_written_as_empty_ply_files(self, tmp_path):
+        import open3d as o3d
+
+        from omnivo.mapping.tsdf import write_map
+
+        stats = write_map(o3d.geometry.TriangleMesh(), o3d.geometry.PointCloud(), tmp_path / "m.ply", tmp_path / "p.ply")
+        assert stats.vertices == stats.triangles == stats.points == 0
+        assert len(o3d.io.read_triangle_mesh(str(tmp_path / "m.ply")).vertices) == 0
+        assert len(o3d.io.read_point_cloud(str(tmp_path / "p.ply")).points) == 0
+        assert (tmp_path / "m.ply").read_text().startswith("ply\n")

@@ -73,3 +73,12 @@ class TestScaleFigures:
     def test_no_loops_no_loop_ratio(self, tool):
         gt = circle()
         assert tool.scale_figures(summary(gt), gt, [])["loop_translation_ratio_measured_over_gt"] is None
+
+
+def test_set_overrides_nested_config_keys(tool):
+    overrides = tool.parse_sets(["alignment.residuals=disparity", "loops.min_similarity=0.8", "stereo_options.p1=4"])
+    assert overrides == {"alignment": {"residuals": "disparity"}, "loops": {"min_similarity": 0.8},
+                         "stereo_options": {"p1": 4}}
+    cfg = tool.config(True, overrides={"alignment": {"residuals": "disparity"}})
+    assert cfg.alignment.residuals == "disparity" and cfg.loops.enabled
+    assert tool.config(False).alignment.residuals == "points" and not tool.config(False).loops.enabled

@@ -114,7 +114,7 @@ class TestRefineDisparity:
 
 
 class TestRefineAlignment:
-    def test_replaces_pose_and_covariance_on_the_inliers_only(self):
+    def test_replaces_the_pose_on_the_inliers_only_and_keeps_the_covariance(self):
         rng = np.random.default_rng(5)
         dst, src = frames(rng, 0.3)
         pd, ps = dst.rays * dst.depth[:, None], src.rays * src.depth[:, None]
@@ -127,7 +127,7 @@ class TestRefineAlignment:
         out = refine_alignment(start, pd, sd, ps, ss, 0.2 * PX, B, AlignmentConfig(robust_loss="none"))
         assert out.success and np.array_equal(out.inliers, inliers)
         assert np.linalg.norm(out.T_dst_src[:3, 3] - T_TRUE[:3, 3]) < 0.01
-        assert np.all(np.linalg.eigvalsh(out.covariance) > 0)
+        np.testing.assert_array_equal(out.covariance, start.covariance)
 
     def test_a_failed_alignment_is_returned_as_it_is(self):
         fail = AlignmentResult(np.eye(4), np.full((6, 6), np.nan), np.zeros(4, bool), False, reason="few")

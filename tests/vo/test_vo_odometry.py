@@ -6,7 +6,7 @@ import pytest
 from omnivo.geometry.poses import invert, relative, rotation_angle
 from omnivo.geometry.rig import Rig
 from omnivo.stereo.gt_depth import GroundTruthDepth
-from omnivo.vo.config import KeyframeConfig, OdometryConfig, PhotometricConfig
+from omnivo.vo.config import AlignmentConfig, KeyframeConfig, OdometryConfig, PhotometricConfig
 from omnivo.vo.odometry import FrameStatus, Odometry
 
 from vo_scene import BoxRoom, render_frames, smooth_trajectory
@@ -87,6 +87,21 @@ class TestOdometryWithGroundTruthDepth:
         assert set(r.timings) >= {"stereo", "keypoints", "flow", "align", "graph", "track"}
         line = r.to_json()
         assert line["status"] == "tracked" and "timings_ms" in line and "dropped_border" in line
+
+
+class TestDisparityResiduals:
+    def test_tracks_as_well_as_the_3d_alignment_with_exact_depth(self, sequence, tracked):
+        """``alignment.residuals: disparity`` on the box room with the rendered depth: every frame
+        tracked, RTE and RRE within 15 % of the 3D–3D alignment's (measured: RTE 0.292 against
+        0.338 mm, RRE 0.0112 against 0.0125°, mean position error 0.64 against 1.13 mm)."""
+        gt, frames = sequence
+        results, run = track(frames, OdometryConfig(alignment=AlignmentConfig(residuals="disparity")))
+        assert all(r.status == FrameStatus.TRACKED for r in results[1:])
+        rte, rre = rpe(run.poses, gt)
+        rte_points, rre_points = rpe(tracked[1].poses, gt)
+        assert rte < 1.15 * rte_points and rre < 1.15 * rre_points, (rte, rte_points, rre, rre_points)
+        assert position_error(run.poses, gt) < 0.01
+        assert not np.array_equal(run.poses, tracked[1].poses)  # the refinement did move the poses
 
 
 class TestBuildTables:
