@@ -29,7 +29,7 @@ from omnivo.geometry.spherical_stereo import depth_to_disparity, disparity_to_de
 from omnivo.vo.alignment import align
 from omnivo.vo.config import AlignmentConfig, LiftingConfig
 from omnivo.vo.disparity_alignment import refine_alignment
-from omnivo.vo.lifting import depth_sigma, ray_covariances
+from omnivo.vo.lifting import depth_sigma, direction_sigma, ray_covariances
 
 ERP_HEIGHT = 256
 BASELINE_M = 0.2
@@ -64,7 +64,7 @@ def lift_noisy(points: np.ndarray, sigma_px: float, rng: np.random.Generator, tr
     sigma_d = np.full(len(r), max(sigma_px, cfg.min_disparity_sigma_px))
     r_cov = r if true_covariance else r_meas
     s_r = depth_sigma(rays, r_cov, sigma_d, BASELINE_M, ERP_HEIGHT)
-    cov = ray_covariances(rays, s_r, r_cov * cfg.match_sigma_px * px)
+    cov = ray_covariances(rays, s_r, r_cov * direction_sigma(cfg, ERP_HEIGHT))
     usable = ok & (r_meas >= cfg.min_depth_m) & (r_meas <= cfg.max_depth_m)
     usable &= (s_r <= cfg.max_depth_sigma_m) & (s_r <= cfg.max_relative_depth_sigma * r_cov)
     return rays * r_meas[:, None], cov, usable, depth_sigma(rays, r_meas, sigma_d, BASELINE_M, ERP_HEIGHT)
@@ -84,8 +84,7 @@ def translation_ratio(sigma_px: float, trials: int, n: int, true_covariance: boo
         ok = ok_p & ok_q
         res = align(p[ok], q[ok], cov_p[ok], cov_q[ok], AlignmentConfig(), rng=np.random.default_rng(trial))
         if disparity_residuals:
-            px = lat_range(None) / ERP_HEIGHT
-            res = refine_alignment(res, q[ok], s_q[ok], p[ok], s_p[ok], LiftingConfig().match_sigma_px * px,
+            res = refine_alignment(res, q[ok], s_q[ok], p[ok], s_p[ok], direction_sigma(LiftingConfig(), ERP_HEIGHT),
                                    BASELINE_M, AlignmentConfig())
         if res.success:
             ratios.append(float(np.linalg.norm(res.T_dst_src[:3, 3]) / np.linalg.norm(STEP_M)))

@@ -31,9 +31,10 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import yaml
 
 from omnivo.cli.main import set_process_defaults
+from omnivo.cli.stereo import parse_settings
+from omnivo.cli.train import dotted_overrides
 from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.io.sequence import open_sequence
 from omnivo.vo.config import OdometryConfig, load_config
@@ -177,16 +178,9 @@ def config(loops: bool, stereo: str = STEREO, overrides: dict | None = None) -> 
 
 
 def parse_sets(items: list[str]) -> dict:
-    """``["alignment.residuals=disparity", …]`` → ``{"alignment": {"residuals": "disparity"}}`` (YAML values)."""
-    out: dict = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        *parents, leaf = key.split(".")
-        node = out
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = yaml.safe_load(value)
-    return out
+    """``["alignment.residuals=disparity", …]`` → ``{"alignment": {"residuals": "disparity"}}`` (YAML values),
+    as ``omnivo train --set`` reads them."""
+    return dotted_overrides(parse_settings(items))
 
 
 def run(seq: Path, out: Path, loops: bool, stereo: str = STEREO, overrides: dict | None = None) -> dict:

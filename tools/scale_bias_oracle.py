@@ -103,7 +103,7 @@ class WeightedOdometry(Odometry):
         s_d = np.maximum(lifting.sample_depth(rays, stereo.depth, stereo.uncertainty, rig.fov_deg)[1],
                          cfg.min_disparity_sigma_px)
         s_r = lifting.depth_sigma(rays, np.where(ok, r_w, 1.0), s_d, rig.baseline, h, rig.fov_deg)
-        across = r_w * cfg.match_sigma_px * (lat_range(rig.fov_deg) / h)
+        across = r_w * lifting.direction_sigma(cfg, h, rig.fov_deg)
         res.covariances = lifting.ray_covariances(rays, np.where(np.isfinite(s_r) & ok, s_r, 1.0),
                                                   np.where(ok, across, 1.0))
         return res

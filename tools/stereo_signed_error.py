@@ -19,7 +19,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import yaml
 
 MAX_DEPTH_M = 40.0
 MAX_ERROR_PX = 3.0
@@ -43,14 +42,15 @@ def signed_errors(seq_path: Path, stereo: str, frames: int, options: dict | None
     seq = open_sequence(seq_path)
     matcher = omnivo.stereo.load(stereo, **(options or {}))
     raw_out = []
-    dense = sgbm.ScaleTables.dense
+    compute = sgbm.SgbmLevel.compute
 
-    def recording_dense(self, grey_t, grey_b, ndisp, bottom_padded=None):
-        if self.scale == 0:
-            raw_out.append(self.level(ndisp).compute(grey_t, grey_b))
-        return dense(self, grey_t, grey_b, ndisp, bottom_padded)
+    def recording_compute(self, grey_t, grey_b):
+        """Every SGBM pass's output, copied before the post-processing changes it in place."""
+        disp, ok = compute(self, grey_t, grey_b)
+        raw_out.append((disp.copy(), ok.copy()))
+        return disp, ok
 
-    sgbm.ScaleTables.dense = recording_dense
+    sgbm.SgbmLevel.compute = recording_compute
     acc = {"final": ([], []), "raw_sgbm": ([], [])}
     try:
         for i in np.linspace(0, len(seq) - 1, min(frames, len(seq))).astype(int):
@@ -62,8 +62,7 @@ def signed_errors(seq_path: Path, stereo: str, frames: int, options: dict | None
             raw_out.clear()
             result = frame_stereo(matcher, frame, seq.rig)
             maps = [("final", result.disparity, result.valid)]
-            if raw_out and raw_out[0][0].shape == gt.shape:
-                maps.append(("raw_sgbm", *raw_out[0]))
+            maps += [("raw_sgbm", *raw) for raw in raw_out if raw[0].shape == gt.shape][:1]  # the full-resolution pass
             for name, disp, ok in maps:
                 m = ok & gt_ok
                 e = (disp - gt)[m]
@@ -71,7 +70,7 @@ def signed_errors(seq_path: Path, stereo: str, frames: int, options: dict | None
                 acc[name][0].append(e[keep])
                 acc[name][1].append((np.nonzero(m)[0] / gt.shape[0])[keep])
     finally:
-        sgbm.ScaleTables.dense = dense
+        sgbm.SgbmLevel.compute = compute
     return {name: _figures(*a) for name, a in acc.items() if a[0]}
 
 
@@ -84,7 +83,9 @@ def main(argv=None) -> int:
                     help="backend config value (as omnivo eval-stereo --set), repeatable")
     ap.add_argument("--out", type=Path, default=Path("results/stereo_signed_error.json"))
     args = ap.parse_args(argv)
-    options = {k: yaml.safe_load(v) for k, v in (kv.split("=", 1) for kv in args.set)}
+    from omnivo.cli.stereo import parse_settings
+
+    options = parse_settings(args.set)
     rows = {}
     for seq in args.sequences:
         rows[seq.name] = r = signed_errors(seq, args.stereo, args.frames, options)

@@ -17,10 +17,10 @@ unknown inverse depth ρ_i, X_i = u_i / ρ_i in the dst frame and Y_i = T_dst_sr
 
 with d(·) the spherical disparity of a point (:func:`omnivo.geometry.spherical_stereo.point_disparity`),
 δ the measured disparities and P_i an orthonormal basis of the plane across the measured ray.  The
-robust kernel acts on each point's whitened norm s_i = |e_i|.  :func:`refine_disparity` also gives
+robust kernel acts on each point's whitened norm s_i = |e_i|.  :func:`disparity_covariance` gives
 the sandwich S⁻¹ B S⁻¹ of the reduced (pose-only) normal equations S and the scatter B of the points'
 reduced gradients, in GTSAM's tangent convention; the tracker keeps the 3D–3D covariance instead
-(:func:`refine_alignment`).
+(:func:`refine_alignment`), so it does not compute it.
 """
 
 from __future__ import annotations
@@ -132,8 +132,8 @@ def refine_disparity(T_dst_src: np.ndarray, dst: StereoObservations, src: Stereo
     """Robust Gauss-Newton over the pose and the points' depths from an initial ``T_dst_src`` (4, 4).
 
     dst: the keyframe's observations (its rays exact); src: the current frame's; sigma_dir: (N,) rad,
-    the σ of the matched rays' direction.  Returns (T_dst_src (4, 4), covariance (6, 6), whitened
-    residual norms (N,), depths along the dst rays (N,) m).
+    the σ of the matched rays' direction.  Returns (T_dst_src (4, 4), whitened residual norms (N,) at
+    it, depths along the dst rays (N,) m).
     """
     T = np.array(T_dst_src, dtype=np.float64)
     rho = 1.0 / np.maximum(dst.depth, MIN_DEPTH_M)
@@ -147,15 +147,22 @@ def refine_disparity(T_dst_src: np.ndarray, dst: StereoObservations, src: Stereo
         T = retract(T, delta)
         if float(delta @ delta) < STEP_TOL:
             break
-    e, A, b = _linearise(T, rho, dst, src, P, sigma_dir, baseline)
-    s = np.linalg.norm(e, axis=1)
-    w = robust_weights(s, loss, scale)
-    S, _, _, _, _, g_red = _reduced_system(e, A, b, w)
-    dof = 3 * len(s)
+    e, _, _ = _linearise(T, rho, dst, src, P, sigma_dir, baseline)
+    return T, np.linalg.norm(e, axis=1), 1.0 / rho
+
+
+def disparity_covariance(T_dst_src: np.ndarray, depth: np.ndarray, dst: StereoObservations,
+                         src: StereoObservations, sigma_dir: np.ndarray, baseline: float, loss: str,
+                         scale: float) -> np.ndarray:
+    """The sandwich S⁻¹ B S⁻¹ (6, 6) of :func:`refine_disparity`'s solution (``T_dst_src``, the dst
+    rays' ``depth`` (N,) m): S the reduced (pose-only) normal equations, B the scatter of the points'
+    reduced gradients (× 3N / (3N − 6)), in GTSAM's tangent convention."""
+    e, A, b = _linearise(T_dst_src, 1.0 / depth, dst, src, tangent_bases(src.rays), sigma_dir, baseline)
+    S, _, _, _, _, g_red = _reduced_system(e, A, b, robust_weights(np.linalg.norm(e, axis=1), loss, scale))
+    dof = 3 * len(depth)
     B = g_red.T @ g_red * (dof / max(dof - 6, 1))
     S_inv = np.linalg.inv(S)
-    return T, S_inv @ B @ S_inv.T, s, 1.0 / rho
-
+    return S_inv @ B @ S_inv.T
 
 
 def refine_alignment(res: AlignmentResult, points_dst: np.ndarray, depth_sigma_dst: np.ndarray,
@@ -176,6 +183,6 @@ def refine_alignment(res: AlignmentResult, points_dst: np.ndarray, depth_sigma_d
     inl = res.inliers
     dst = StereoObservations.from_points(points_dst[inl], depth_sigma_dst[inl], baseline)
     src = StereoObservations.from_points(points_src[inl], depth_sigma_src[inl], baseline)
-    T, _, s, _ = refine_disparity(res.T_dst_src, dst, src, np.full(len(dst.depth), sigma_dir), baseline,
+    T, s, _ = refine_disparity(res.T_dst_src, dst, src, np.full(len(dst.depth), sigma_dir), baseline,
                                   cfg.robust_loss, cfg.robust_scale, cfg.disparity_iterations)
     return AlignmentResult(T, res.covariance, inl, True, rmse_mahalanobis=float(np.sqrt(np.mean(s ** 2))))

@@ -89,6 +89,12 @@ def depth_sigma(rays: np.ndarray, depth: np.ndarray, disparity_sigma_px: np.ndar
     return np.where(np.isfinite(g), g * disparity_sigma_px, np.inf)
 
 
+def direction_sigma(cfg: LiftingConfig, erp_height: int, fov_deg=None) -> float:
+    """The σ (rad) of a matched ray's direction: ``cfg.match_sigma_px`` pixels of an ERP map
+    ``erp_height`` rows high (σ_⊥ = r · this)."""
+    return cfg.match_sigma_px * lat_range(fov_deg) / erp_height
+
+
 def ray_covariances(rays: np.ndarray, sigma_along: np.ndarray, sigma_across: np.ndarray) -> np.ndarray:
     """Covariances (N, 3, 3) with σ_along on the unit rays (N, 3) and σ_across (N,) perpendicular."""
     rr = rays[:, :, None] * rays[:, None, :]
@@ -117,7 +123,7 @@ def lift(rays: np.ndarray, depth: np.ndarray, disparity_sigma: np.ndarray, rig,
             rel = np.where(ok, s_r / np.where(ok, r, 1.0), np.inf)
             best = np.argsort(rel)[:cfg.min_kept]
             keep[best[np.isfinite(rel[best])]] = True
-    across = r * cfg.match_sigma_px * (lat_range(fov_deg) / depth.shape[0])
+    across = r * direction_sigma(cfg, depth.shape[0], fov_deg)
     cov = ray_covariances(rays, np.where(ok, s_r, 1.0), np.where(ok, across, 1.0))
     return LiftedPoints(rays * r[:, None], cov, r, s_r, keep, invalid=int((~ok).sum()),
                         filtered=int((ok & ~keep).sum()))

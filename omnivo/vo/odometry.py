@@ -21,7 +21,6 @@ from typing import Any
 
 import numpy as np
 
-from omnivo.geometry.erp import lat_range
 from omnivo.geometry.poses import adjoint, invert
 from omnivo.geometry.rig import Rig
 from omnivo.stereo import StereoMatcher, StereoResult
@@ -33,7 +32,7 @@ from .config import OdometryConfig
 from .disparity_alignment import refine_alignment
 from .flow import make_flow
 from .keyframes import KeyframeSelector, TrackedView
-from .lifting import lift
+from .lifting import direction_sigma, lift
 from .matching import CubemapMatcher, Matches
 from .motion_model import MotionModel
 from .photometric import PhotometricResult, PixelTables, mask_margin_px, prepare_frame, refine
@@ -271,10 +270,6 @@ class Odometry:
     def _lift(self, rays, stereo: StereoResult):
         return lift(rays, stereo.depth, stereo.uncertainty, self.rig, self.cfg.lifting)
 
-    def _direction_sigma(self, stereo: StereoResult) -> float:
-        """The σ (rad) of a matched ray's direction: the lifting's match σ in pixels of the depth map."""
-        return self.cfg.lifting.match_sigma_px * lat_range(self.rig.fov_deg) / stereo.depth.shape[0]
-
     def _textured(self, view: TrackedView) -> bool:
         return (view.view.num_keypoints >= self.cfg.matching.min_keypoints
                 and view.usable_points >= self.cfg.alignment.min_inliers)
@@ -293,7 +288,8 @@ class Odometry:
             if self.cfg.alignment.residuals == "disparity":
                 res = refine_alignment(res, ref.lifted.points[ref_i], ref.lifted.depth_sigma[ref_i],
                                        tgt.points[src_i], tgt.depth_sigma[src_i],
-                                       self._direction_sigma(cur.stereo), self.rig.baseline, self.cfg.alignment)
+                                       direction_sigma(self.cfg.lifting, cur.stereo.depth.shape[0], self.rig.fov_deg),
+                                       self.rig.baseline, self.cfg.alignment)
         photo = None
         if res.success and ref.photo is not None and cur.photo is not None:
             with timer("photometric"):

@@ -7,7 +7,8 @@ from omnivo.geometry.poses import invert, make_pose
 from omnivo.geometry.spherical_stereo import disparity_to_depth, point_disparity
 from omnivo.vo.alignment import AlignmentResult
 from omnivo.vo.config import AlignmentConfig
-from omnivo.vo.disparity_alignment import StereoObservations, refine_alignment, refine_disparity, tangent_bases
+from omnivo.vo.disparity_alignment import (StereoObservations, disparity_covariance, refine_alignment, refine_disparity,
+                                            tangent_bases)
 from omnivo.vo.lifting import depth_sigma
 
 B, H = 0.2, 256
@@ -84,7 +85,7 @@ class TestRefineDisparity:
         dst, src = frames(np.random.default_rng(2), 0.0)
         dst.disparity_sigma = src.disparity_sigma = np.full(len(dst.depth), 0.3 * PX)  # exact data, a nominal σ
         start = T_TRUE @ make_pose(np.eye(3), np.array([0.02, 0.01, -0.03]))
-        T, cov, s, r = refine_disparity(start, dst, src, np.full(len(dst.depth), 0.2 * PX), B, "cauchy", 2.0, 10)
+        T, s, r = refine_disparity(start, dst, src, np.full(len(dst.depth), 0.2 * PX), B, "cauchy", 2.0, 10)
         np.testing.assert_allclose(T, T_TRUE, atol=1e-7)
         np.testing.assert_allclose(r, dst.depth, rtol=1e-6)
         assert s.max() < 1e-4
@@ -105,7 +106,9 @@ class TestRefineDisparity:
         errors, covs = [], []
         for _ in range(60):
             dst, src = frames(rng, 0.5, 0.2 * PX)
-            T, cov, *_ = refine_disparity(T_TRUE, dst, src, np.full(len(dst.depth), 0.2 * PX), B, "none", 2.0, 10)
+            sigma_dir = np.full(len(dst.depth), 0.2 * PX)
+            T, _, depth = refine_disparity(T_TRUE, dst, src, sigma_dir, B, "none", 2.0, 10)
+            cov = disparity_covariance(T, depth, dst, src, sigma_dir, B, "none", 2.0)
             errors.append((invert(T_TRUE) @ T)[:3, 3])
             covs.append(cov[3:, 3:])
         spread = np.std(np.array(errors), axis=0)
