@@ -18,11 +18,11 @@ import numbers
 import types
 import typing
 from pathlib import Path
-from typing import Any, Mapping, TypeVar
+from typing import Any, Mapping, Sequence, TypeVar
 
 import numpy as np
 
-from omnivo.errors import ConfigError
+from omnivo.errors import ConfigError, InputError
 
 T = TypeVar("T")
 
@@ -126,3 +126,40 @@ def load_yaml(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"{p}: expected a mapping at the top level")
     return data
+
+
+def parse_settings(items: Sequence[str]) -> dict[str, Any]:
+    """Command-line ``--set`` items ``["key=value", …]`` → {key: YAML-parsed value} (``true`` is a
+    bool, ``4`` an int, ``[1, 2]`` a list); InputError for an item without '='."""
+    import yaml
+
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or not key.strip():
+            raise InputError(f"--set {item!r}: expected KEY=VALUE")
+        try:
+            out[key.strip()] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            raise InputError(f"--set {item!r}: the value is not valid YAML ({str(e).splitlines()[0]})") from None
+    return out
+
+
+def dotted_overrides(settings: Mapping[str, Any]) -> dict[str, Any]:
+    """``{"train.steps": 50, "notes": "x"}`` → nested ``{"train": {"steps": 50}, "notes": "x"}``."""
+    out: dict[str, Any] = {}
+    for key, value in settings.items():
+        node = out
+        *parents, leaf = key.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+            if not isinstance(node, dict):
+                raise ConfigError(f"--set {key}: '{part}' is set as a value and as a section")
+        node[leaf] = value
+    return out
+
+
+def settings_overrides(items: Sequence[str]) -> dict[str, Any]:
+    """``--set`` items with dotted keys (``["loops.enabled=true"]``) → the nested overrides
+    (``{"loops": {"enabled": True}}``) that a config file's mapping is merged with."""
+    return dotted_overrides(parse_settings(items))

@@ -23,7 +23,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from omnivo.cli.eval_stereo import iter_eval_pairs  # noqa: E402
-from omnivo.cli.stereo import parse_settings  # noqa: E402
+from omnivo.config import parse_settings  # noqa: E402
 from omnivo.eval import stereo_metrics as sm  # noqa: E402
 from omnivo.io.pairs import open_pairs  # noqa: E402
 from omnivo.stereo import check_pair, load  # noqa: E402

@@ -35,7 +35,7 @@ def _checkpoint(variant: str, given: str | None, args) -> Path:
     """The variant's stage-2 weights: the given file, or a training run with use_prior set."""
     if given:
         return Path(given)
-    from omnivo.cli.stereo import parse_settings
+    from omnivo.config import parse_settings
     from omnivo.cli.train import train_from_file
 
     settings = {**parse_settings(args.set), "model.use_prior": VARIANTS[variant][1]}

@@ -33,8 +33,7 @@ import cv2
 import numpy as np
 
 from omnivo.cli.main import set_process_defaults
-from omnivo.cli.stereo import parse_settings
-from omnivo.cli.train import dotted_overrides
+from omnivo.config import settings_overrides
 from omnivo.geometry.poses import invert, rotation_angle
 from omnivo.io.sequence import open_sequence
 from omnivo.vo.config import OdometryConfig, load_config
@@ -177,12 +176,6 @@ def config(loops: bool, stereo: str = STEREO, overrides: dict | None = None) -> 
     return dataclasses.replace(cfg, loops=dataclasses.replace(cfg.loops, enabled=loops))
 
 
-def parse_sets(items: list[str]) -> dict:
-    """``["alignment.residuals=disparity", …]`` → ``{"alignment": {"residuals": "disparity"}}`` (YAML values),
-    as ``omnivo train --set`` reads them."""
-    return dotted_overrides(parse_settings(items))
-
-
 def run(seq: Path, out: Path, loops: bool, stereo: str = STEREO, overrides: dict | None = None) -> dict:
     s = run_sequence(seq, out, config=config(loops, stereo, overrides), progress=False)
     doc = json.loads((out / "run.json").read_text())
@@ -288,7 +281,7 @@ def main() -> None:
                     help="config value of the sequence runs, e.g. alignment.residuals=disparity (repeatable; "
                          "fills sequences_set_KEY=VALUE…)")
     args = ap.parse_args()
-    overrides = parse_sets(args.set)
+    overrides = settings_overrides(args.set)
     set_process_defaults()  # what `omnivo run` sets first (the allocator's limits): the runs here are in-process
     if args.fps_only:
         results = json.loads(args.out.read_text()) if args.out.exists() else {}

@@ -33,7 +33,7 @@ def _checkpoint(variant: str, given: str | None, args) -> Path:
     """The variant's weights: the given file, or a training run with output_frame = variant."""
     if given:
         return Path(given)
-    from omnivo.cli.stereo import parse_settings
+    from omnivo.config import parse_settings
     from omnivo.cli.train import train_from_file
 
     settings = {**parse_settings(args.set), "model.output_frame": variant}

@@ -83,7 +83,7 @@ def main(argv=None) -> int:
                     help="backend config value (as omnivo eval-stereo --set), repeatable")
     ap.add_argument("--out", type=Path, default=Path("results/stereo_signed_error.json"))
     args = ap.parse_args(argv)
-    from omnivo.cli.stereo import parse_settings
+    from omnivo.config import parse_settings
 
     options = parse_settings(args.set)
     rows = {}

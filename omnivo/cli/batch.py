@@ -29,7 +29,7 @@ def register(subparsers) -> None:
                      "a single run, then DIR/batch.md and batch.csv (RTE, RRE, ATE of the sequences with ground "
                      "truth; a failed sequence is a row with its error) and batch.json. Sequences whose run.json "
                      "says they finished with the same settings are skipped (--force redoes them). RUN OPTIONS, "
-                     "after '--', are those of `omnivo run`: --stereo, --config, --max-frames, --no-map."),
+                     "after '--', are those of `omnivo run`: --stereo, --config, --set, --max-frames, --no-map."),
         epilog="Exit status: 0 when every sequence ran (or was skipped), 1 when some failed, 2 on a usage error.")
     p.add_argument("sequences", nargs="+", metavar="SEQ", help="a sequence folder, or a folder of sequence folders")
     p.add_argument("--out", required=True, help="output folder: one sub-folder per sequence, and the table")
@@ -56,10 +56,10 @@ def parse_run_options(tokens: list[str]):
         raise InputError(f"run options: {exc}") from None
     if extra:
         raise InputError(f"run options: {extra[0]!r} is not one that omnivo batch passes on to omnivo run "
-                         "(--stereo, --config, --max-frames, --no-map)")
+                         "(--stereo, --config, --set, --max-frames, --no-map)")
     config = os.path.abspath(opts.config) if opts.config else None
     return RunOptions(stereo=opts.stereo, config_path=config, max_frames=opts.max_frames,
-                      build_map=False if opts.no_map else None)
+                      build_map=False if opts.no_map else None, settings=tuple(opts.set))
 
 
 def _line(st) -> str:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from omnivo.cli.stereo import parse_settings
+from omnivo.config import parse_settings
 from omnivo.errors import InputError
 from omnivo.eval.stereo_eval import EvalPair, StereoEvaluation, evaluate_stereo, write_evaluation
 from omnivo.io.calib import Calib

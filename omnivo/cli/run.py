@@ -5,6 +5,7 @@ from __future__ import annotations
 from omnivo.cli.rerun_option import add_rerun_argument, attach_rerun
 from omnivo.errors import InputError
 from omnivo.eval.segments import format_lengths
+from omnivo.vo.config import load_config
 from omnivo.vo.run import resume_run, run_sequence
 
 DEFAULT_STEREO = "sgbm"
@@ -41,10 +42,14 @@ def register(subparsers) -> None:
 
 
 def add_run_options(p) -> None:
-    """The options of a run (also ``omnivo batch``'s RUN OPTIONS): --stereo, --config, --max-frames, --no-map."""
+    """The options of a run (also ``omnivo batch``'s RUN OPTIONS): --stereo, --config, --set, --max-frames,
+    --no-map."""
     p.add_argument("--stereo", help=f"stereo backend (default: the config's, {DEFAULT_STEREO}); "
                                     "'gt' uses the sequence's ground-truth depth")
     p.add_argument("--config", help="YAML config file (keys of omnivo.vo.config.OdometryConfig)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a config key over the file, dotted, with a YAML value (repeatable), e.g. "
+                        "--set loops.enabled=true --set stereo_options.p1=4")
     p.add_argument("--max-frames", type=parse_max_frames, metavar="N", help="track only the first N frames")
     p.add_argument("--no-map", action="store_true", help="do not build the TSDF map")
 
@@ -73,14 +78,14 @@ def format_summary(summary) -> str:
     return "\n".join(lines)
 
 
-RESUME_EXCLUSIVE = ("sequence", "out", "stereo", "config", "max_frames", "no_map")
+RESUME_EXCLUSIVE = ("sequence", "out", "stereo", "config", "set", "max_frames", "no_map")
 """What a resumed run takes from the run it continues (given with --resume: an error)."""
 
 
 def check_arguments(args) -> None:
     """SEQUENCE and --out, or --resume OUT alone (InputError, one line, naming the option)."""
     if args.resume is not None:
-        given = [name for name in RESUME_EXCLUSIVE if getattr(args, name) not in (None, False)]
+        given = [name for name in RESUME_EXCLUSIVE if getattr(args, name) not in (None, False, [])]
         if given:
             option = given[0] if given[0] == "sequence" else "--" + given[0].replace("_", "-")
             raise InputError(f"--resume {args.resume}: takes the settings of the run it continues; drop {option}")
@@ -95,9 +100,10 @@ def run(args) -> int:
         if args.resume is not None:
             summary = resume_run(args.resume, progress=not args.quiet, observer=viewer)
         else:
-            summary = run_sequence(args.sequence, args.out, stereo=args.stereo, config_path=args.config,
-                                   max_frames=args.max_frames, build_map=False if args.no_map else None,
-                                   progress=not args.quiet, observer=viewer)
+            summary = run_sequence(args.sequence, args.out, stereo=args.stereo,
+                                   config=load_config(args.config, settings=args.set), max_frames=args.max_frames,
+                                   build_map=False if args.no_map else None, progress=not args.quiet,
+                                   observer=viewer)
     finally:
         if viewer is not None:
             viewer.close()

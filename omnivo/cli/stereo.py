@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from omnivo.config import parse_settings
 from omnivo.errors import InputError
 from omnivo.geometry.erp import lat_range
 from omnivo.geometry.rig import Rig
@@ -184,19 +185,6 @@ def register(subparsers) -> None:
                    help="backend config value, e.g. --set min_depth=0.3 (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run)
-
-
-def parse_settings(items: list[str]) -> dict:
-    """``["key=value", ...]`` → {key: YAML-parsed value}; InputError for an item without '='."""
-    import yaml
-
-    out = {}
-    for item in items:
-        key, sep, value = item.partition("=")
-        if not sep or not key.strip():
-            raise InputError(f"--set {item!r}: expected KEY=VALUE")
-        out[key.strip()] = yaml.safe_load(value)
-    return out
 
 
 def run(args) -> int:

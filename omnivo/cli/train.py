@@ -10,24 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
-from omnivo.cli.stereo import parse_settings
+from omnivo.config import dotted_overrides, parse_settings
 from omnivo.errors import ConfigError
 
 STAGE_NAMES = ("normal", "disparity", "uncertainty", "refine")
-
-
-def dotted_overrides(settings: dict[str, Any]) -> dict[str, Any]:
-    """``{"train.steps": 50, "notes": "x"}`` → nested ``{"train": {"steps": 50}, "notes": "x"}``."""
-    out: dict[str, Any] = {}
-    for key, value in settings.items():
-        node = out
-        *parents, leaf = key.split(".")
-        for part in parents:
-            node = node.setdefault(part, {})
-            if not isinstance(node, dict):
-                raise ConfigError(f"--set {key}: '{part}' is set as a value and as a section")
-        node[leaf] = value
-    return out
 
 
 def train_from_file(stage: str, config: str, out: str, *, resume: bool = False,

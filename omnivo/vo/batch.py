@@ -49,10 +49,13 @@ class RunOptions:
     max_frames: int | None = None
     build_map: bool | None = None
     """None: the config's ``map.enabled``; False: ``--no-map``."""
+    settings: tuple[str, ...] = ()
+    """``--set KEY=VALUE`` items over the config file (dotted keys: ``loops.enabled=true``)."""
 
     def config(self):
-        """The resolved :class:`OdometryConfig` (ConfigError for a bad file, before any task runs)."""
-        return with_overrides(load_config(self.config_path), stereo=self.stereo, build_map=self.build_map)
+        """The resolved :class:`OdometryConfig` (ConfigError for a bad file or setting, before any task runs)."""
+        return with_overrides(load_config(self.config_path, settings=self.settings), stereo=self.stereo,
+                              build_map=self.build_map)
 
     def as_args(self) -> list[str]:
         """The same options as ``omnivo run`` arguments."""
@@ -65,6 +68,8 @@ class RunOptions:
             args += ["--max-frames", str(self.max_frames)]
         if self.build_map is False:
             args.append("--no-map")
+        for item in self.settings:
+            args += ["--set", item]
         return args
 
 
@@ -83,8 +88,7 @@ def run_task(task: RunTask) -> dict:
     (the error is also in its ``run.json`` when the run got that far)."""
     o = task.options
     try:
-        s = run_sequence(task.sequence, task.out, stereo=o.stereo, config_path=o.config_path,
-                         max_frames=o.max_frames, build_map=o.build_map, progress=False)
+        s = run_sequence(task.sequence, task.out, config=o.config(), max_frames=o.max_frames, progress=False)
     except Exception as exc:  # noqa: BLE001 - one sequence's failure is its row, not the batch's end
         return {"error": one_line(exc)}
     return {"frames": s.frames, "lost": s.lost, "keyframes": s.keyframes,

@@ -16,9 +16,9 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal, Mapping
+from typing import Any, Literal, Mapping, Sequence
 
-from omnivo.config import from_dict, load_yaml, merge
+from omnivo.config import from_dict, load_yaml, merge, settings_overrides
 from omnivo.errors import ConfigError
 from omnivo.mapping.tsdf import MapConfig
 
@@ -394,12 +394,18 @@ class OdometryConfig:
         return dataclasses.asdict(self)
 
 
-def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None) -> OdometryConfig:
+def load_config(path: str | Path | None = None, overrides: Mapping[str, Any] | None = None,
+                settings: Sequence[str] = ()) -> OdometryConfig:
     """Read an :class:`OdometryConfig` from a YAML file (``None`` = defaults).
 
-    ``overrides`` is a nested mapping merged over the file's content (e.g. ``{"stereo": "gt"}``).
-    Raises ConfigError for an unreadable file, invalid YAML, an unknown key or a wrong type.
+    ``overrides`` is a nested mapping merged over the file's content (e.g. ``{"stereo": "gt"}``);
+    ``settings``, command-line ``--set`` items with dotted keys (``"loops.enabled=true"``), are
+    merged over both.  Raises ConfigError for an unreadable file, invalid YAML, an unknown key or a
+    wrong type (naming ``--set`` when a setting is the culprit).
     """
     data = load_yaml(path) if path is not None else {}
     where = str(path) if path is not None else "config"
-    return from_dict(OdometryConfig, merge(data, overrides), where)
+    extra = settings_overrides(settings)
+    if extra:
+        from_dict(OdometryConfig, extra, "--set")  # its mistakes named as the user wrote them
+    return from_dict(OdometryConfig, merge(merge(data, overrides), extra), where)

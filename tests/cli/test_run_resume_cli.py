@@ -25,7 +25,8 @@ class TestResumeArguments:
 
     @pytest.mark.parametrize("extra, named", [(["seq"], "sequence"), (["--stereo", "gt"], "--stereo"),
                                               (["--out", "x"], "--out"), (["--no-map"], "--no-map"),
-                                              (["--max-frames", "3"], "--max-frames")])
+                                              (["--max-frames", "3"], "--max-frames"),
+                                              (["--set", "loops.enabled=true"], "--set")])
     def test_settings_come_from_the_run(self, tmp_path, capsys, extra, named):
         assert main(["run", "--resume", str(tmp_path), *extra, "--quiet"]) == 2
         line = one_error_line(capsys)
@@ -35,6 +36,13 @@ class TestResumeArguments:
     def test_sequence_and_out_needed_without_resume(self, capsys, args):
         assert main(["run", *args, "--quiet"]) == 2
         assert "SEQUENCE and --out" in one_error_line(capsys)
+
+    def test_a_bad_setting_stops_before_the_sequence_is_read(self, tmp_path, capsys):
+        assert main(["run", str(tmp_path / "none"), "--out", str(tmp_path / "o"), "--set", "lifting.filtre=false",
+                     "--quiet"]) == 2
+        line = one_error_line(capsys)
+        assert "--set" in line and "unknown key 'filtre'" in line
+        assert not (tmp_path / "o").exists()
 
     def test_damaged_state(self, tmp_path, capsys):
         (tmp_path / "resume").mkdir()

@@ -76,9 +76,6 @@ class TestScaleFigures:
 
 
 def test_set_overrides_nested_config_keys(tool):
-    overrides = tool.parse_sets(["alignment.residuals=disparity", "loops.min_similarity=0.8", "stereo_options.p1=4"])
-    assert overrides == {"alignment": {"residuals": "disparity"}, "loops": {"min_similarity": 0.8},
-                         "stereo_options": {"p1": 4}}
     cfg = tool.config(True, overrides={"alignment": {"residuals": "disparity"}})
     assert cfg.alignment.residuals == "disparity" and cfg.loops.enabled
     assert tool.config(False).alignment.residuals == "points" and not tool.config(False).loops.enabled

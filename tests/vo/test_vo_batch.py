@@ -7,7 +7,8 @@ import pytest
 
 from omnivo.cli.main import main, split_passthrough
 from omnivo.errors import InputError
-from omnivo.vo.batch import BATCH_CSV, BATCH_JSON, BATCH_MD, find_sequences
+from omnivo.cli.batch import parse_run_options
+from omnivo.vo.batch import BATCH_CSV, BATCH_JSON, BATCH_MD, RunOptions, find_sequences
 
 from vo_scene import BoxRoom, smooth_trajectory, write_sequence
 
@@ -140,6 +141,13 @@ class TestArguments:
         assert main(["batch", str(tmp_path / "seq"), "--out", str(tmp_path / "o"), "--", *options]) == 2
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and message in err[0]
+
+    def test_settings_are_passed_on(self):
+        options = parse_run_options(["--stereo", "gt", "--set", "loops.enabled=true", "--set", "map.enabled=false"])
+        assert options == RunOptions(stereo="gt", settings=("loops.enabled=true", "map.enabled=false"))
+        assert options.as_args() == ["--stereo", "gt", "--set", "loops.enabled=true", "--set", "map.enabled=false"]
+        cfg = options.config()
+        assert cfg.loops.enabled is True and cfg.map.enabled is False and cfg.stereo == "gt"
 
     def test_sequence_arguments(self, tmp_path):
         seqs = tmp_path / "seqs"

@@ -18,6 +18,23 @@ class TestLoadConfig:
         assert cfg.map.voxel_size == 0.03 and cfg.map.enabled is False and cfg.stereo == "gt"
         assert cfg.matching.face_fov_deg == OdometryConfig().matching.face_fov_deg
 
+    def test_settings_go_over_the_file_and_the_overrides(self, tmp_path):
+        p = tmp_path / "vo.yaml"
+        p.write_text("loops:\n  enabled: false\n  capacity: 7\nstereo: gt\n")
+        cfg = load_config(p, overrides={"stereo": "sgbm"}, settings=["loops.enabled=true", "stereo=cubemap",
+                                                                     "stereo_options.p1=4"])
+        assert cfg.loops.enabled is True and cfg.loops.capacity == 7
+        assert cfg.stereo == "cubemap" and cfg.stereo_options == {"p1": 4}
+
+    @pytest.mark.parametrize("item, match", [("loops.enabld=true", r"--set\.loops: unknown key 'enabld'"),
+                                             ("loops.enabled=3", r"--set\.loops\.enabled: expected true/false"),
+                                             ("loops=1", r"--set\.loops: expected a mapping")])
+    def test_a_bad_setting_is_an_error_naming_set(self, tmp_path, item, match):
+        p = tmp_path / "vo.yaml"
+        p.write_text("lifting:\n  filter: false\n")
+        with pytest.raises(ConfigError, match=match):
+            load_config(p, settings=[item])
+
     @pytest.mark.parametrize("text, key", [
         ("stero: gt\n", "stero"),
         ("lifting:\n  filtr: false\n", "filtr"),

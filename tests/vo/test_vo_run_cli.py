@@ -86,6 +86,14 @@ class TestRun:
         err = capsys.readouterr().err.strip().splitlines()
         assert len(err) == 1 and "filtre" in err[0] and str(cfg) in err[0]
 
+    def test_settings_on_the_command_line(self, seq, tmp_path, capsys):
+        out = tmp_path / "o"
+        assert main(["run", str(seq), "--out", str(out), "--stereo", "gt", "--max-frames", "4", "--no-map",
+                     "--set", "loops.enabled=true", "--set", "keyframes.extra_edges=1", "--quiet"]) == 0
+        doc = json.loads((out / "run.json").read_text())
+        assert doc["config"]["loops"]["enabled"] is True and doc["config"]["keyframes"]["extra_edges"] == 1
+        assert doc["loop_closure"] is not None and doc["config"]["map"]["enabled"] is False
+
     def test_bad_sequence(self, tmp_path, capsys):
         assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o"), "--quiet"]) == 2
         assert len(capsys.readouterr().err.strip().splitlines()) == 1
