@@ -134,13 +134,18 @@ class AlignmentConfig:
     """With ``covariance: hessian``: scale it by the a-posteriori variance factor when that exceeds 1."""
     seed: int = 0
     """Seed of the RANSAC sampler (runs are reproducible)."""
-    residuals: Literal["points", "disparity"] = "points"
+    residuals: Literal["points", "disparity", "auto"] = "points"
     """``points``: the pose of the 3D–3D least squares above.  ``disparity``: that pose refined on
     its inliers in the stereo's own measurements, both frames' disparities and the matched ray's
     direction, with the points' depths estimated alongside (:mod:`omnivo.vo.disparity_alignment`;
-    a point's weight then does not depend on its own noisy depth)."""
+    a point's weight then does not depend on its own noisy depth).  ``auto``: either, alignment by
+    alignment, by ``auto_relative_sigma`` (the 3D–3D weighting bias grows with the relative depth noise)."""
     disparity_iterations: int = 5
     """Gauss-Newton iterations of the ``disparity`` refinement."""
+    auto_relative_sigma: float = 0.17
+    """``auto``: ``disparity`` on an alignment whose inliers' median relative depth σ (σ_r / r of the
+    current frame's points) exceeds this, ``points`` on the others (0.17: between the indoor and the
+    outdoor loop renders, README "Either residuals, by the depth noise")."""
 
 
 @dataclass

@@ -285,7 +285,7 @@ class Odometry:
         with timer("align"):
             res = align(tgt.points[src_i], ref.lifted.points[ref_i], tgt.covariances[src_i],
                         ref.lifted.covariances[ref_i], self.cfg.alignment, T_ref_cur_init, self._rng)
-            if self.cfg.alignment.residuals == "disparity":
+            if self._in_disparities(res, tgt, src_i):
                 res = refine_alignment(res, ref.lifted.points[ref_i], ref.lifted.depth_sigma[ref_i],
                                        tgt.points[src_i], tgt.depth_sigma[src_i],
                                        direction_sigma(self.cfg.lifting, cur.stereo.depth.shape[0], self.rig.fov_deg),
@@ -297,6 +297,14 @@ class Odometry:
             if photo.success:
                 res.T_dst_src, res.covariance = photo.T_dst_src, photo.covariance
         return Edge(ref.index, m, ok, res, photo)
+
+    def _in_disparities(self, res: AlignmentResult, tgt, src_i: np.ndarray) -> bool:
+        """Whether the 3D–3D result is refined in the stereo's disparities (``alignment.residuals``)."""
+        mode = self.cfg.alignment.residuals
+        if mode != "auto" or not res.success:
+            return mode == "disparity"
+        inl = src_i[res.inliers]
+        return float(np.median(tgt.depth_sigma[inl] / tgt.depth[inl])) > self.cfg.alignment.auto_relative_sigma
 
     def _pose_of(self, index: int) -> np.ndarray:
         return self.graph.pose(index)

@@ -135,3 +135,28 @@ class TestRefineAlignment:
     def test_a_failed_alignment_is_returned_as_it_is(self):
         fail = AlignmentResult(np.eye(4), np.full((6, 6), np.nan), np.zeros(4, bool), False, reason="few")
         assert refine_alignment(fail, *(np.zeros((4, 3)), np.ones(4)) * 2, 0.01, B, AlignmentConfig()) is fail
+
+
+class TestAutoResiduals:
+    """``alignment.residuals: auto``: the refinement on an alignment whose inliers' median σ_r / r
+    exceeds ``auto_relative_sigma`` (``Odometry._in_disparities``)."""
+
+    @staticmethod
+    def decide(mode, threshold, success=True):
+        from types import SimpleNamespace
+
+        from omnivo.vo.config import OdometryConfig
+        from omnivo.vo.odometry import Odometry
+
+        cfg = OdometryConfig(alignment=AlignmentConfig(residuals=mode, auto_relative_sigma=threshold))
+        tgt = SimpleNamespace(depth=np.array([2.0, 2.0, 4.0, 1.0, 1.0]), depth_sigma=np.array([0.2, 0.6, 1.2, 5.0, 0.1]))
+        res = SimpleNamespace(success=success, inliers=np.array([True, True, True, False]))
+        src_i = np.array([0, 1, 2, 3])  # the inliers' σ_r / r: 0.1, 0.3, 0.3 (median 0.3); the outlier's 5
+        return Odometry._in_disparities(SimpleNamespace(cfg=cfg), res, tgt, src_i)
+
+    def test_the_median_over_the_inliers_decides(self):
+        assert self.decide("auto", 0.29) and not self.decide("auto", 0.31)
+
+    def test_fixed_modes_and_failed_alignments(self):
+        assert self.decide("disparity", 10.0) and not self.decide("points", 0.0)
+        assert not self.decide("auto", 0.0, success=False)

@@ -104,6 +104,20 @@ class TestDisparityResiduals:
         assert not np.array_equal(run.poses, tracked[1].poses)  # the refinement did move the poses
 
 
+    def test_auto_is_either_mode_by_its_threshold(self, sequence, tracked):
+        """``residuals: auto`` refines every alignment at a threshold of 0 and none at a huge one."""
+        _, frames = sequence
+        frames = frames[:8]
+
+        def poses(**alignment):
+            return track(frames, OdometryConfig(alignment=AlignmentConfig(**alignment)))[1].poses
+
+        disparity, points = poses(residuals="disparity"), poses(residuals="points")
+        assert not np.array_equal(disparity, points)
+        np.testing.assert_array_equal(poses(residuals="auto", auto_relative_sigma=0.0), disparity)
+        np.testing.assert_array_equal(poses(residuals="auto", auto_relative_sigma=1e9), points)
+
+
 class TestBuildTables:
     def test_tables_built_ahead_track_the_same(self, sequence, tracked):
         _, frames = sequence
