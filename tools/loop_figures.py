@@ -23,6 +23,7 @@ import argparse
 import dataclasses
 import json
 import math
+import re
 import resource
 import subprocess
 import sys
@@ -153,6 +154,12 @@ def scale_figures(s, gt: np.ndarray, loops) -> dict:
             "_xyz": {"ground truth": sim3.ref_xyz, "se3": s.evaluation.est_xyz, "sim3": sim3.est_xyz},
             "path_ratio_gt_over_estimate": round(path[0] / path[1], 4),
             "loop_translation_ratio_measured_over_gt": None if ratio is None else round(ratio, 4)}
+
+
+def settings_tag(items: list[str]) -> str:
+    """The part of the run folders' and plots' names that ``--set`` items add (one per set of settings:
+    ``["alignment.residuals=auto"]`` → ``_set_alignment-residuals-auto``)."""
+    return "_set_" + "_".join(re.sub(r"[^A-Za-z0-9]+", "-", item).strip("-") for item in items)
 
 
 def plot_alignments(name: str, r: dict) -> list[str]:
@@ -294,7 +301,7 @@ def main() -> None:
     results.update({"size": args.size, "frames": args.frames, "machine": "2 shared cores, loaded by other jobs"})
     key, tag = ("sequences", "") if args.stereo == STEREO else (f"sequences_stereo_{args.stereo}", f"_{args.stereo}")
     if args.set:
-        key, tag = f"{key}_set_{'_'.join(args.set)}", f"{tag}_set{len(args.set)}"
+        key, tag = f"{key}_set_{'_'.join(args.set)}", tag + settings_tag(args.set)
     results.setdefault(key, {})
     for name in args.sequences:
         opts = SEQUENCES[name]

@@ -75,6 +75,12 @@ class TestScaleFigures:
         assert tool.scale_figures(summary(gt), gt, [])["loop_translation_ratio_measured_over_gt"] is None
 
 
+def test_each_set_of_settings_names_its_own_files(tool):
+    assert tool.settings_tag(["alignment.residuals=auto"]) == "_set_alignment-residuals-auto"
+    assert tool.settings_tag(["alignment.residuals=disparity"]) != tool.settings_tag(["alignment.residuals=auto"])
+    assert tool.settings_tag(["a.b=1", "c=[1, 2]"]) == "_set_a-b-1_c-1-2"
+
+
 def test_set_overrides_nested_config_keys(tool):
     cfg = tool.config(True, overrides={"alignment": {"residuals": "disparity"}})
     assert cfg.alignment.residuals == "disparity" and cfg.loops.enabled
