@@ -29,6 +29,8 @@ DISPARITY_BINS_PX = ((0, 1), (1, 2), (2, 4), (4, 8), (8, 16), (16, 64))
 MAX_ERROR_PX = 3.0
 """Larger disparity errors are mismatches, left out of the medians."""
 MIN_BIN_POINTS = 30
+"""Bins with fewer inlier points are left out."""
+
 
 def _noisy_ground_truth(sigma_px: float, blur_px: float) -> None:
     """Make the ``gt`` backend return the rendered disparity plus smooth zero-mean noise."""
@@ -55,14 +57,13 @@ def _noisy_ground_truth(sigma_px: float, blur_px: float) -> None:
 def edge_errors(seq_path: Path, stereo: str, work: Path) -> dict:
     """Run the tracker once on ``seq_path``; the per-edge figures of both estimators."""
     import omnivo.vo.odometry as odometry
+    from omnivo.geometry.erp import lat_range
     from omnivo.geometry.poses import invert, log_so3
+    from omnivo.geometry.spherical_stereo import point_disparity
     from omnivo.io.sequence import open_sequence
     from omnivo.vo.config import load_config
-    from omnivo.vo.run import run_sequence
-
-    from omnivo.geometry.erp import lat_range
-    from omnivo.geometry.spherical_stereo import point_disparity
     from omnivo.vo.lifting import sample_depth
+    from omnivo.vo.run import run_sequence
 
     seq = open_sequence(seq_path)
     px = lat_range(seq.rig.fov_deg) / seq.rig.height
